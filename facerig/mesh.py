@@ -1,0 +1,295 @@
+"""Polygon meshes in USD layout, and their topology.
+
+A :class:`PolyMesh` keeps polygons as they are (triangles, quads, n-gons,
+mixed) in the layout USD uses: ``points (N,3)``, ``face_counts (F,)`` and
+``face_indices (sum(face_counts),)``. Topology (edges, boundary loops,
+connected components) is derived on demand and cached, since the mesh is
+immutable.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import MeshError
+
+
+class PolyMesh:
+    """An immutable polygon mesh.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like of float
+        Point positions.
+    face_counts : (F,) array_like of int
+        Number of corners of each face (at least 3).
+    face_indices : (sum(face_counts),) array_like of int
+        Point index of each face corner, faces one after another.
+
+    Raises
+    ------
+    MeshError
+        If the arrays have the wrong shapes, a coordinate is not finite, a
+        face has fewer than three corners, or a corner names a missing point.
+
+    Examples
+    --------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> m.n_points, m.n_faces, len(m.edges)
+    (4, 1, 4)
+    """
+
+    def __init__(self, points, face_counts, face_indices):
+        points = np.array(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise MeshError(f"points must have shape (N, 3), got {points.shape}")
+        bad = ~np.isfinite(points).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise MeshError(
+                f"point {i} has a non-finite coordinate {points[i].tolist()} "
+                f"({int(bad.sum())} such points)"
+            )
+        counts = np.asarray(face_counts)
+        indices = np.asarray(face_indices)
+        if counts.ndim != 1 or indices.ndim != 1:
+            raise MeshError("face_counts and face_indices must be one-dimensional")
+        if counts.size and not np.issubdtype(counts.dtype, np.integer):
+            raise MeshError("face_counts must be integers")
+        if indices.size and not np.issubdtype(indices.dtype, np.integer):
+            raise MeshError("face_indices must be integers")
+        counts = counts.astype(np.int64)
+        indices = indices.astype(np.int64)
+        if (counts < 3).any():
+            f = int(np.flatnonzero(counts < 3)[0])
+            raise MeshError(f"face {f} has {counts[f]} corners; a face needs at least 3")
+        if int(counts.sum()) != indices.size:
+            raise MeshError(
+                f"face_counts sum to {int(counts.sum())} but there are "
+                f"{indices.size} face_indices"
+            )
+        if indices.size and (indices.min() < 0 or indices.max() >= len(points)):
+            k = int(np.flatnonzero((indices < 0) | (indices >= len(points)))[0])
+            f = int(np.searchsorted(np.cumsum(counts), k, side="right"))
+            raise MeshError(
+                f"face {f} refers to point {int(indices[k])}, but the mesh has "
+                f"{len(points)} points"
+            )
+        self._points = points
+        self._points.flags.writeable = False
+        self._counts = counts
+        self._counts.flags.writeable = False
+        self._indices = indices
+        self._indices.flags.writeable = False
+
+    # -- data ---------------------------------------------------------------
+
+    @property
+    def points(self) -> np.ndarray:
+        """(N, 3) float64 point positions (read-only)."""
+        return self._points
+
+    @property
+    def face_counts(self) -> np.ndarray:
+        """(F,) int64 corner count per face (read-only)."""
+        return self._counts
+
+    @property
+    def face_indices(self) -> np.ndarray:
+        """(sum(face_counts),) int64 point index per corner (read-only)."""
+        return self._indices
+
+    @property
+    def n_points(self) -> int:
+        """Number of points."""
+        return len(self._points)
+
+    @property
+    def n_faces(self) -> int:
+        """Number of faces."""
+        return len(self._counts)
+
+    def with_points(self, points) -> "PolyMesh":
+        """Return a mesh of the same connectivity with other point positions.
+
+        Parameters
+        ----------
+        points : (N, 3) array_like
+            New positions, one per point.
+
+        Returns
+        -------
+        PolyMesh
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [3], [0, 1, 2])
+        >>> m.with_points(m.points * 2).points[1].tolist()
+        [2.0, 0.0, 0.0]
+        """
+        points = np.asarray(points, dtype=np.float64)
+        if points.shape != self._points.shape:
+            raise MeshError(
+                f"expected points of shape {self._points.shape}, got {points.shape}"
+            )
+        out = PolyMesh.__new__(PolyMesh)
+        out._points = np.array(points)
+        if not np.isfinite(out._points).all():
+            i = int(np.flatnonzero(~np.isfinite(out._points).all(axis=1))[0])
+            raise MeshError(f"point {i} has a non-finite coordinate")
+        out._points.flags.writeable = False
+        out._counts = self._counts
+        out._indices = self._indices
+        # Topology does not depend on positions: share what is cached.
+        for name in ("face_offsets", "corner_face", "corner_next", "edges",
+                     "_half_edges", "boundary_loops", "components", "triangles"):
+            if name in self.__dict__:
+                out.__dict__[name] = self.__dict__[name]
+        return out
+
+    # -- topology -----------------------------------------------------------
+
+    @cached_property
+    def face_offsets(self) -> np.ndarray:
+        """(F + 1,) start of each face in ``face_indices``, then the total."""
+        return np.concatenate([[0], np.cumsum(self._counts)])
+
+    @cached_property
+    def corner_face(self) -> np.ndarray:
+        """(C,) the face each corner belongs to."""
+        return np.repeat(np.arange(self.n_faces), self._counts)
+
+    @cached_property
+    def corner_next(self) -> np.ndarray:
+        """(C,) the index (into ``face_indices``) of each corner's successor."""
+        local = np.arange(self._indices.size) - self.face_offsets[self.corner_face]
+        return self.face_offsets[self.corner_face] + (local + 1) % self._counts[self.corner_face]
+
+    @cached_property
+    def _half_edges(self) -> np.ndarray:
+        return np.stack([self._indices, self._indices[self.corner_next]], axis=1)
+
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """(E, 2) unique undirected edges, each as ``(low, high)`` point indices."""
+        he = np.sort(self._half_edges, axis=1)
+        e = np.unique(he, axis=0)
+        e.flags.writeable = False
+        return e
+
+    def mean_edge_length(self) -> float:
+        """Mean length of the unique edges.
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], [4], [0, 1, 2, 3])
+        >>> m.mean_edge_length()
+        2.0
+        """
+        e = self.edges
+        if len(e) == 0:
+            raise MeshError("the mesh has no edges")
+        return float(np.linalg.norm(self._points[e[:, 0]] - self._points[e[:, 1]], axis=1).mean())
+
+    @cached_property
+    def boundary_loops(self) -> list[np.ndarray]:
+        """Boundary loops, each an ordered array of point indices.
+
+        A boundary half-edge is one whose reverse is not in the mesh. Loops
+        follow the faces' orientation. Longest loop first.
+        """
+        he = self._half_edges
+        n = max(self.n_points, 1)
+        key = he[:, 0] * n + he[:, 1]
+        rkey = he[:, 1] * n + he[:, 0]
+        bnd = he[~np.isin(key, rkey)]
+        if len(bnd) == 0:
+            return []
+        nxt: dict[int, list[int]] = {}
+        for a, b in bnd.tolist():
+            nxt.setdefault(a, []).append(b)
+        loops = []
+        while nxt:
+            start = next(iter(nxt))
+            loop = [start]
+            cur = start
+            while True:
+                outs = nxt.get(cur)
+                if not outs:
+                    break
+                b = outs.pop()
+                if not outs:
+                    del nxt[cur]
+                if b == start:
+                    break
+                loop.append(b)
+                cur = b
+            loops.append(np.array(loop, dtype=np.int64))
+        loops.sort(key=len, reverse=True)
+        return loops
+
+    @cached_property
+    def components(self) -> np.ndarray:
+        """(N,) connected-component label of each point (an isolated point is its own)."""
+        e = self.edges
+        n = self.n_points
+        adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+        _, labels = connected_components(adj, directed=False)
+        labels.flags.writeable = False
+        return labels
+
+    @property
+    def n_components(self) -> int:
+        """Number of connected components."""
+        return int(self.components.max()) + 1 if self.n_points else 0
+
+    @cached_property
+    def triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fan triangulation: ``(T, 3)`` corner indices and the ``(T,)`` source face.
+
+        Face ``f`` with corners ``c0..c(n-1)`` gives triangles
+        ``(c0, ck, ck+1)``; the indices are into ``points``.
+        """
+        counts = self._counts
+        ntri = counts - 2
+        face = np.repeat(np.arange(self.n_faces), ntri)
+        k = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+        start = self.face_offsets[face]
+        tri = np.stack([self._indices[start], self._indices[start + k + 1],
+                        self._indices[start + k + 2]], axis=1)
+        return tri, face
+
+    # -- geometry -----------------------------------------------------------
+
+    def face_vector_areas(self) -> np.ndarray:
+        """(F, 3) vector area of each polygon (half the sum of corner cross products).
+
+        Its norm is the area of a planar polygon; its direction the normal.
+        """
+        p = self._points[self._indices]
+        q = self._points[self._indices[self.corner_next]]
+        cr = np.cross(p, q)
+        return 0.5 * np.add.reduceat(cr, self.face_offsets[:-1], axis=0) if self.n_faces else np.zeros((0, 3))
+
+    def vertex_normals(self) -> np.ndarray:
+        """(N, 3) unit area-weighted point normals (zero at isolated points)."""
+        a = self.face_vector_areas()
+        acc = np.zeros((self.n_points, 3))
+        np.add.at(acc, self._indices, a[self.corner_face])
+        norm = np.linalg.norm(acc, axis=1, keepdims=True)
+        return np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 0)
+
+    def bounding_box_diagonal(self) -> float:
+        """Length of the axis-aligned bounding box's diagonal."""
+        return float(np.linalg.norm(self._points.max(axis=0) - self._points.min(axis=0)))
+
+    def __repr__(self) -> str:
+        return f"PolyMesh({self.n_points} points, {self.n_faces} faces)"
