@@ -16,7 +16,12 @@ space. Linear blend skinning moves a rest point ``x̆`` by
 
 with ``M̆_j`` the rest (bind) world transform and ``M_j`` the posed one — the
 same formula UsdSkel evaluates, so a stage written by :func:`write_usdskel`
-skins to the points :class:`LinearBlendSkin` computes.
+skins to the points :class:`LinearBlendSkin` computes. Since the weights sum
+to 1 it is evaluated as ``x̆ + Σ_j w_ij (M_j − M̆_j) M̆_j⁻¹ x̆``, which returns
+the rest points exactly for the rest pose.
+
+:class:`JawNode` and :class:`SkinNode` expose the jaw driver and the skin to
+:mod:`facerig.graph`.
 
 Example
 -------
@@ -30,15 +35,16 @@ True
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
-from facerig.errors import RigError
+from facerig.errors import FormatError, RigError
+from facerig.graph import Node, Port, register_node
+from facerig.io import atomic_path
 
 #: Tolerance of the partition-of-unity check on weight rows.
 UNITY_TOL = 1e-9
@@ -479,18 +485,23 @@ class SkinWeights:
 # skinning
 
 
-def _skinning_stack(rest_world: np.ndarray, posed_world: np.ndarray) -> np.ndarray:
-    """Skinning matrices M_j M̆_j⁻¹ as the (4J, 3) right-hand side of the blend."""
-    s = (posed_world @ np.linalg.inv(rest_world))[:, :3, :]  # (J, 3, 4)
+def _offset_stack(posed_world: np.ndarray, rest_world: np.ndarray, rest_inv: np.ndarray) -> np.ndarray:
+    """Skinning matrices minus identity, (M_j − M̆_j) M̆_j⁻¹, as a (4J, 3) array.
+
+    Blending offsets from the rest instead of M_j M̆_j⁻¹ itself makes a joint
+    at rest contribute exactly zero, so the rest pose (and every point
+    weighted only on joints at rest) comes back bit for bit.
+    """
+    d = ((posed_world - rest_world) @ rest_inv)[:, :3, :]  # (J, 3, 4)
     # Row 4j+c holds column c of joint j's 3x4 matrix, matching _bind's columns.
-    return s.transpose(0, 2, 1).reshape(-1, 3)
+    return d.transpose(0, 2, 1).reshape(-1, 3)
 
 
 def _bind(points_rest: np.ndarray, w: sp.csr_matrix) -> sp.csr_matrix:
     """The (N, 4J) matrix K with K[i, 4j+c] = w_ij x̆h_i[c], x̆h = [x̆, 1].
 
-    LBS is linear in the skinning matrices, so x' = K @ stack: one sparse
-    product per pose, everything rest-dependent folded into K.
+    LBS is linear in the skinning matrices, so x' = x̆ + K @ offsets: one
+    sparse product per pose, everything rest-dependent folded into K.
     """
     counts = np.diff(w.indptr)
     rows = np.repeat(np.arange(w.shape[0]), counts)
@@ -547,7 +558,7 @@ def skin(points_rest, weights: SkinWeights, rest_world, posed_world) -> np.ndarr
     rest = _as_transforms(rest_world, weights.n_joints, "rest_world")
     posed = _as_transforms(posed_world, weights.n_joints, "posed_world")
     _check_counts(p, weights, weights.n_joints)
-    return _bind(p, weights.matrix) @ _skinning_stack(rest, posed)
+    return p + _bind(p, weights.matrix) @ _offset_stack(posed, rest, np.linalg.inv(rest))
 
 
 class LinearBlendSkin:
@@ -575,14 +586,17 @@ class LinearBlendSkin:
         _check_counts(self.points_rest, weights, skeleton.n_joints)
         self.weights = weights
         self.skeleton = skeleton
-        self._rest_inv = np.linalg.inv(skeleton.rest_world())
+        self._rest = skeleton.rest_world()
+        self._rest_inv = np.linalg.inv(self._rest)
         self._k = _bind(self.points_rest, weights.matrix)
 
     def deform(self, posed_world) -> np.ndarray:
-        """Skinned points (N, 3) for posed world transforms (J, 4, 4)."""
+        """Skinned points (N, 3) for posed world transforms (J, 4, 4).
+
+        The rest pose returns the rest points exactly.
+        """
         posed = _as_transforms(posed_world, self.skeleton.n_joints, "posed_world")
-        s = (posed @ self._rest_inv)[:, :3, :]
-        return self._k @ s.transpose(0, 2, 1).reshape(-1, 3)
+        return self.points_rest + self._k @ _offset_stack(posed, self._rest, self._rest_inv)
 
 
 # ---------------------------------------------------------------------------
@@ -689,6 +703,144 @@ class JawDriver:
             return world  # exact rest, not rest up to rounding of D @ rest
         world[self._moves] = self.jaw_transform(open, side, forward) @ world[self._moves]
         return world
+
+
+# ---------------------------------------------------------------------------
+# graph nodes
+
+
+def _skeleton_to_json(skeleton: Skeleton, arrays: dict[str, np.ndarray]) -> dict:
+    arrays["rest_local"] = skeleton.rest_local
+    return {"names": list(skeleton.names), "parents": [int(p) for p in skeleton.parents],
+            "rest_local": {"$array": "rest_local"}}
+
+
+def _skeleton_from_json(data: dict, arrays: Mapping[str, np.ndarray]) -> Skeleton:
+    return Skeleton(data["names"], data["parents"], arrays[data["rest_local"]["$array"]])
+
+
+@contextmanager
+def _loading(type_name: str):
+    """Turn the errors of reading a malformed node description into FormatError."""
+    try:
+        yield
+    except (KeyError, TypeError, IndexError) as e:
+        raise FormatError(f"node type {type_name}: malformed saved data ({e!r})") from e
+    except RigError as e:
+        raise FormatError(f"node type {type_name}: {e}") from e
+
+
+@register_node
+class JawNode(Node):
+    """Graph node: jaw controls → posed world transforms of a skeleton.
+
+    Inputs ``open``, ``side``, ``forward`` (float, default 0); output
+    ``transforms`` ((J, 4, 4) world, see :meth:`JawDriver.transforms`).
+
+    Parameters
+    ----------
+    driver : JawDriver
+        The jaw; saved with its skeleton (the rest transforms go into the
+        ``arrays`` sidecar).
+
+    Example
+    -------
+    >>> sk = Skeleton(["head", "jaw"], [-1, 0], np.tile(np.eye(4), (2, 1, 1)))
+    >>> node = JawNode(JawDriver(sk, "jaw", [0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], 0.5))
+    >>> node.compute(open=0.0, side=0.0, forward=0.0)["transforms"].shape
+    (2, 4, 4)
+    """
+
+    inputs = {"open": Port("float", 0.0), "side": Port("float", 0.0), "forward": Port("float", 0.0)}
+    outputs = {"transforms": Port("transforms")}
+
+    def __init__(self, driver: JawDriver):
+        super().__init__()
+        self.driver = driver
+
+    def compute(self, open: float, side: float, forward: float) -> dict:
+        """Posed world transforms for the three controls."""
+        return {"transforms": self.driver.transforms(open, side, forward)}
+
+    def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
+        """The skeleton and the driver's joint, pivot, axes and gains."""
+        d = self.driver
+        return {
+            "skeleton": _skeleton_to_json(d.skeleton, arrays),
+            "joint": d.skeleton.names[d.joint],
+            **{k: getattr(d, k).tolist() for k in ("pivot", "hinge_axis", "up_axis", "forward_axis")},
+            **{k: getattr(d, k) for k in ("open_gain", "side_gain", "side_slide", "forward_gain")},
+        }
+
+    @classmethod
+    def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> JawNode:
+        """Rebuild from :meth:`to_json` (``context`` is unused)."""
+        with _loading(cls.type_name):
+            skeleton = _skeleton_from_json(data["skeleton"], arrays)
+            keys = ("joint", "pivot", "hinge_axis", "up_axis", "forward_axis",
+                    "open_gain", "side_gain", "side_slide", "forward_gain")
+            return cls(JawDriver(skeleton, **{k: data[k] for k in keys}))
+
+
+@register_node
+class SkinNode(Node):
+    """Graph node: posed world transforms → skinned points.
+
+    Input ``transforms`` ((J, 4, 4) world, required); output ``points``
+    ((N, 3), see :meth:`LinearBlendSkin.deform`).
+
+    Parameters
+    ----------
+    skin : LinearBlendSkin
+        The bound mesh; saved whole (rest points, CSR weights, skeleton) in
+        the ``arrays`` sidecar.
+
+    Example
+    -------
+    >>> sk = Skeleton(["root"], [-1], np.eye(4)[None])
+    >>> node = SkinNode(LinearBlendSkin([[1.0, 0, 0]], SkinWeights.from_dense([[1.0]]), sk))
+    >>> node.compute(transforms=translation([0, 1, 0])[None])["points"]
+    array([[1., 1., 0.]])
+    """
+
+    inputs = {"transforms": Port("transforms")}
+    outputs = {"points": Port("points")}
+
+    def __init__(self, skin: LinearBlendSkin):
+        super().__init__()
+        self.skin = skin
+
+    def compute(self, transforms: np.ndarray) -> dict:
+        """Skinned points for the posed transforms."""
+        return {"points": self.skin.deform(transforms)}
+
+    def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
+        """Rest points, weights (CSR arrays) and skeleton."""
+        w = self.skin.weights.matrix
+        arrays.update(points_rest=self.skin.points_rest, weights_data=w.data,
+                      weights_indices=w.indices, weights_indptr=w.indptr)
+        return {
+            "skeleton": _skeleton_to_json(self.skin.skeleton, arrays),
+            "points_rest": {"$array": "points_rest"},
+            "weights": {"shape": list(w.shape), "data": {"$array": "weights_data"},
+                        "indices": {"$array": "weights_indices"},
+                        "indptr": {"$array": "weights_indptr"}},
+        }
+
+    @classmethod
+    def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> SkinNode:
+        """Rebuild from :meth:`to_json` (``context`` is unused)."""
+        with _loading(cls.type_name):
+            skeleton = _skeleton_from_json(data["skeleton"], arrays)
+            wd = data["weights"]
+            csr = (arrays[wd[k]["$array"]] for k in ("data", "indices", "indptr"))
+            try:
+                matrix = sp.csr_matrix(tuple(csr), shape=tuple(wd["shape"]))
+            except ValueError as e:
+                raise FormatError(f"node type {cls.type_name}: invalid saved weights: {e}") from e
+            weights = SkinWeights(matrix)
+            points = arrays[data["points_rest"]["$array"]]
+            return cls(LinearBlendSkin(points, weights, skeleton))
 
 
 # ---------------------------------------------------------------------------
@@ -821,14 +973,7 @@ def write_usdskel(
     binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
     binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        if not stage.GetRootLayer().Export(tmp):
+    with atomic_path(path) as tmp:
+        if not stage.GetRootLayer().Export(str(tmp)):
             raise RigError(f"{path}: USD could not write the stage")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
     return path

@@ -8,8 +8,10 @@ from scipy.spatial.transform import Rotation
 
 from deformers.skin import (
     JawDriver,
+    JawNode,
     LinearBlendSkin,
     Skeleton,
+    SkinNode,
     SkinWeights,
     hinge,
     rotation_about,
@@ -17,7 +19,8 @@ from deformers.skin import (
     translation,
     write_usdskel,
 )
-from facerig.errors import RigError
+from facerig.errors import FormatError, RigError
+from facerig.graph import Graph
 
 
 def rigid(rng) -> np.ndarray:
@@ -121,8 +124,18 @@ def test_skeleton_validation():
 def test_identity_pose_gives_rest_points(face):
     sk, pts, w, _ = face
     lbs = LinearBlendSkin(pts, w, sk)
-    np.testing.assert_allclose(lbs.deform(sk.rest_world()), pts, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(skin(pts, w, sk.rest_world(), sk.rest_world()), pts, atol=1e-14)
+    np.testing.assert_array_equal(lbs.deform(sk.rest_world()), pts)
+    np.testing.assert_array_equal(skin(pts, w, sk.rest_world(), sk.rest_world()), pts)
+
+
+def test_points_on_joints_at_rest_do_not_move(face):
+    sk, pts, w, rng = face
+    posed = sk.rest_world()
+    posed[3] = rigid(rng) @ posed[3]  # only lip_r moves
+    moved = LinearBlendSkin(pts, w, sk).deform(posed)
+    still = w.matrix[:, 3].toarray().ravel() == 0
+    assert 0 < still.sum() < len(pts)
+    np.testing.assert_array_equal(moved[still], pts[still])
 
 
 def test_rigid_motion_of_all_joints_moves_points_rigidly(face):
@@ -237,6 +250,58 @@ def test_jaw_driver_validation():
         JawDriver(sk, "mandible", [0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], 0.5)
     with pytest.raises(RigError, match="parallel"):
         JawDriver(sk, "jaw", [0, 0, 0], [0, 1, 0], [0, 2, 0], [0, 0, 1], 0.5)
+
+
+# ------------------------------------------------------------------------- nodes
+
+
+def jaw_graph():
+    sk, jaw = jaw_rig()
+    pts, _, _ = grid_mesh(4)
+    dense = np.zeros((len(pts), 3))
+    dense[:, 0] = np.linspace(0, 1, len(pts))
+    dense[:, 2] = 1 - dense[:, 0]
+    lbs = LinearBlendSkin(pts, SkinWeights.from_dense(dense), sk)
+    g = Graph()
+    g.add(JawNode(jaw), "jaw")
+    g.add(SkinNode(lbs), "skin")
+    g.connect("jaw.transforms", "skin.transforms")
+    return g, jaw, lbs
+
+
+def test_nodes_pose_the_mesh_and_recompute_on_change():
+    g, jaw, lbs = jaw_graph()
+    np.testing.assert_array_equal(g.get("skin.points"), lbs.points_rest)
+    g.set("jaw.open", 0.8)
+    g.set("jaw.forward", 0.2)
+    np.testing.assert_array_equal(g.get("skin.points"), lbs.deform(jaw.transforms(0.8, 0.0, 0.2)))
+    g.reset_stats()
+    g.get("skin.points")
+    assert g.stats()["skin"]["computes"] == 0
+
+
+def test_nodes_round_trip_through_json(tmp_path):
+    g, _, _ = jaw_graph()
+    g.set("jaw.open", 0.3)
+    g.set("jaw.side", -0.5)
+    g.save(tmp_path / "jaw.json")
+    again = Graph.load(tmp_path / "jaw.json")
+    assert again.nodes["jaw"].driver.side_slide == g.nodes["jaw"].driver.side_slide
+    np.testing.assert_array_equal(again.get("skin.points"), g.get("skin.points"))
+
+
+def test_malformed_node_data_is_a_format_error():
+    g, _, _ = jaw_graph()
+    arrays: dict = {}
+    data = g.to_json(arrays)
+    del data["nodes"][0]["data"]["pivot"]
+    with pytest.raises(FormatError, match="JawNode.*pivot"):
+        Graph.from_json(data, arrays)
+    arrays = {}
+    data = g.to_json(arrays)
+    arrays["nodes/skin/weights_data"] = -arrays["nodes/skin/weights_data"]
+    with pytest.raises(FormatError, match="SkinNode.*negative"):
+        Graph.from_json(data, arrays)
 
 
 # --------------------------------------------------------------------------- USD
