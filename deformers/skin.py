@@ -698,9 +698,8 @@ class JawDriver:
         -------
         (J, 4, 4) ndarray
         """
+        # Zero controls give D = I exactly (sin 0 = 1 − cos 0 = 0), hence the exact rest.
         world = self.skeleton.rest_world()
-        if open == 0.0 and side == 0.0 and forward == 0.0:
-            return world  # exact rest, not rest up to rounding of D @ rest
         world[self._moves] = self.jaw_transform(open, side, forward) @ world[self._moves]
         return world
 
@@ -863,6 +862,7 @@ def write_usdskel(
     skeleton: Skeleton,
     posed_world_per_frame: Sequence[np.ndarray],
     fps: float = 24,
+    meters_per_unit: float = 0.01,
 ) -> Path:
     """Write a skinned mesh and its animation as a UsdSkel stage.
 
@@ -892,6 +892,8 @@ def write_usdskel(
         Posed world transforms per frame.
     fps : float, default 24
         ``timeCodesPerSecond`` and ``framesPerSecond``.
+    meters_per_unit : float, default 0.01
+        The stage's ``metersPerUnit`` (0.01: the points are in centimetres).
 
     Returns
     -------
@@ -930,6 +932,7 @@ def write_usdskel(
 
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
     stage.SetTimeCodesPerSecond(fps)
     stage.SetFramesPerSecond(fps)
     stage.SetStartTimeCode(0)

@@ -316,30 +316,40 @@ def grid_mesh(n: int = 6):
     return pts, np.full(len(quads), 4), quads.ravel()
 
 
+@pytest.mark.parametrize("rig", ["jaw", "random"])
 @pytest.mark.parametrize("ext", [".usda", ".usdc"])
-def test_usdskel_bake_matches_skin(tmp_path, ext):
-    pxr = pytest.importorskip("pxr")
+def test_usdskel_bake_matches_skin(tmp_path, ext, rig):
+    pytest.importorskip("pxr")
     from pxr import Usd, UsdGeom, UsdSkel
 
-    sk, jaw = jaw_rig()
-    pts, counts, indices = grid_mesh()
     rng = np.random.default_rng(11)
-    dense = rng.uniform(size=(len(pts), 3)) * (rng.uniform(size=(len(pts), 3)) < 0.7) + 1e-3
+    if rig == "jaw":
+        sk, jaw = jaw_rig()
+        poses = [jaw.transforms(), jaw.transforms(1.0, 0.5, 0.5), jaw.transforms(-0.4, -1.0, 1.0)]
+        poses[2][0] = rigid(rng) @ poses[2][0]  # head moves too, jaw keeps its world pose
+    else:  # rotated bind transforms, every joint posed arbitrarily
+        sk = Skeleton(["a", "b", "c", "d"], [-1, 0, 1, 0], np.stack([rigid(rng) for _ in range(4)]))
+        poses = [np.stack([rigid(rng) for _ in range(4)]) for _ in range(3)]
+    pts, counts, indices = grid_mesh()
+    j = sk.n_joints
+    dense = rng.uniform(size=(len(pts), j)) * (rng.uniform(size=(len(pts), j)) < 0.7) + 1e-3
     w = SkinWeights.from_dense(dense, normalize=True)
-    poses = [jaw.transforms(), jaw.transforms(1.0, 0.5, 0.5), jaw.transforms(-0.4, -1.0, 1.0)]
-    poses[2][0] = rigid(rng) @ poses[2][0]  # head moves too, jaw keeps its rest local
 
     out = tmp_path / f"jaw{ext}"
     assert write_usdskel(out, pts, counts, indices, w, sk, poses) == out
     assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporary left
 
+    usd = pytest.importorskip("facerig.usd")
+    assert usd.check_compliance(out) == []
+
     stage = Usd.Stage.Open(str(out))
     assert stage.GetTimeCodesPerSecond() == 24
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01
     mesh_prim = stage.GetPrimAtPath("/Root/Mesh")
     binding = UsdSkel.BindingAPI(mesh_prim)
     assert binding.GetJointIndicesPrimvar().GetElementSize() == w.to_influences()[0].shape[1]
     skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Root/Skeleton"))
-    assert list(skel.GetJointsAttr().Get()) == ["head", "head/jaw", "head/jaw/chin"]
+    assert list(skel.GetJointsAttr().Get()) == sk.joint_paths()
     assert UsdSkel.BakeSkinning(UsdSkel.Root(stage.GetPrimAtPath("/Root")))
     mesh = UsdGeom.Mesh(mesh_prim)
     for f, posed in enumerate(poses):
