@@ -16,7 +16,6 @@ from deformers.skin import (
     hinge,
     rotation_about,
     skin,
-    translation,
     write_usdskel,
 )
 from facerig.errors import FormatError, RigError
