@@ -1,0 +1,137 @@
+"""The binding of a curvenet to its mesh: samples, S, B, L, κ and one factorization.
+
+Both the parametrization and the Profile Mover solve
+``(L + κBᵀB) X = κBᵀ R`` for right-hand sides R given at the samples; the
+binding builds that matrix once and factorizes it once.
+
+Mesh components that no sample reaches would make the matrix singular. Their
+rows and columns are replaced by the identity, so they take whatever *fill*
+value the caller gives (0 for weights, the rest position for deformation):
+held explicitly, never regularised into an invented answer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .closest import SurfaceLocator
+from .curvenet import Curvenet
+from .errors import CurvenetError
+from .laplacian import polygon_laplacian
+from .mesh import PolyMesh
+from .raster import Raster, rasterize
+from .solver import SparseCholesky
+
+
+class Binding:
+    """A curvenet bound to a mesh, ready to solve.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The rest mesh.
+    curvenet : Curvenet
+        A net on that mesh.
+    kappa : float, optional
+        Stiffness of the sample constraints; ``100 × mean edge length`` by default.
+    density : float
+        Rasterization density (samples per mean edge length).
+    L : scipy.sparse matrix, optional
+        A precomputed polygonal Laplacian of ``mesh``, to avoid building it twice.
+
+    Attributes
+    ----------
+    raster : Raster
+        Samples and the stencil S.
+    B : (M, N) csr_matrix
+        Barycentrics of each sample's closest surface point.
+    L : (N, N) csr_matrix
+        The polygonal Laplacian.
+    kappa : float
+    unreached : list of int
+        Mesh components that no sample reaches.
+    held : (N,) bool
+        Points of unreached components (they take the fill value).
+    factor : SparseCholesky
+        The one factorization of ``L + κBᵀB`` (identity on held points).
+
+    Examples
+    --------
+    >>> from facerig.mesh import PolyMesh
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> net = Curvenet(m); ids = [net.add_point(vertex=i) for i in (0, 2)]
+    >>> _ = net.add_curve(ids)
+    >>> b = Binding(m, net)
+    >>> b.solve(np.ones((b.raster.n_samples, 1))).round(9).ravel().tolist()
+    [1.0, 1.0, 1.0, 1.0]
+    """
+
+    def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
+                 density: float = 5.0, L: sp.spmatrix | None = None):
+        if curvenet.mesh is not mesh and curvenet.mesh.n_points != mesh.n_points:
+            raise CurvenetError("the curvenet belongs to a mesh with a different number of points")
+        self.mesh = mesh
+        self.curvenet = curvenet
+        self.structure_version = curvenet.structure_version
+        self.density = float(density)
+        self.kappa = float(100.0 * mesh.mean_edge_length() if kappa is None else kappa)
+        if not (np.isfinite(self.kappa) and self.kappa > 0):
+            raise CurvenetError(f"kappa must be a positive number, got {kappa!r}")
+        self.raster: Raster = rasterize(curvenet, density)
+        hit = (curvenet.locator if curvenet.mesh is mesh else SurfaceLocator(mesh)).project(
+            self.raster.samples)
+        self.surface = hit
+        self.B = hit.matrix(mesh.n_points)
+        self.L = sp.csr_matrix(polygon_laplacian(mesh) if L is None else L)
+        comps = mesh.components
+        reached = np.zeros(mesh.n_components, dtype=bool)
+        reached[comps[hit.vertices.ravel()]] = True
+        self.unreached = np.flatnonzero(~reached).tolist()
+        self.held = ~reached[comps]
+        A = (self.L + self.kappa * (self.B.T @ self.B)).tocsr()
+        if self.held.any():
+            keep = sp.diags((~self.held).astype(float))
+            A = (keep @ A @ keep + sp.diags(self.held.astype(float))).tocsr()
+        self.A = A
+        self.factor = SparseCholesky(A)
+
+    @property
+    def S(self) -> sp.csr_matrix:
+        """The stencil matrix (samples × control points)."""
+        return self.raster.S
+
+    def matches(self, curvenet: Curvenet) -> bool:
+        """Whether this binding was built for ``curvenet`` as its points and curves are now."""
+        return curvenet is self.curvenet and curvenet.structure_version == self.structure_version
+
+    def solve(self, sample_values: np.ndarray, fill=0.0) -> np.ndarray:
+        """Spread values given at the samples over the mesh.
+
+        Solves ``(L + κBᵀB) X = κBᵀ R`` with held points set to ``fill``.
+
+        Parameters
+        ----------
+        sample_values : (M,) or (M, k) array
+            One column per quantity.
+        fill : float or (N,) / (N, k) array
+            Values for points of unreached components (only those rows are read).
+
+        Returns
+        -------
+        (N,) or (N, k) array
+        """
+        R = np.asarray(sample_values, dtype=np.float64)
+        if R.shape[0] != self.raster.n_samples:
+            raise CurvenetError(
+                f"expected values at {self.raster.n_samples} samples, got shape {R.shape}")
+        rhs = self.kappa * (self.B.T @ R)
+        return self.solve_rhs(rhs, fill)
+
+    def solve_rhs(self, rhs: np.ndarray, fill=0.0) -> np.ndarray:
+        """Solve with a right-hand side already on the mesh points (held rows set to fill)."""
+        rhs = np.array(rhs, dtype=np.float64)
+        if self.held.any():
+            f = np.asarray(fill, dtype=np.float64)
+            rhs[self.held] = f[self.held] if f.ndim and f.shape[0] == self.mesh.n_points else f
+        return self.factor.solve(rhs)

@@ -1,0 +1,110 @@
+"""Closest points on a polygon mesh, with barycentric coordinates.
+
+Queries go through libigl's AABB tree over the mesh's fan triangulation; a hit
+on a fan triangle is mapped back to the polygon it came from, so weights are
+over the polygon's own corners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import MeshError
+from .mesh import PolyMesh
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """Points on a mesh surface, each on one polygon.
+
+    Attributes
+    ----------
+    face : (K,) int
+        The polygon each point lies on.
+    vertices : (K, 3) int
+        The three mesh points whose triangle holds the point.
+    weights : (K, 3) float
+        Barycentric weights over ``vertices`` (non-negative, sum 1).
+    positions : (K, 3) float
+        The points themselves.
+    distance : (K,) float
+        Distance from each query to its closest point.
+    """
+
+    face: np.ndarray
+    vertices: np.ndarray
+    weights: np.ndarray
+    positions: np.ndarray
+    distance: np.ndarray
+
+    def matrix(self, n_points: int) -> sp.csr_matrix:
+        """The K×N sparse matrix whose row k interpolates point k from the mesh points."""
+        k = len(self.face)
+        return sp.csr_matrix(
+            (self.weights.ravel(), (np.repeat(np.arange(k), 3), self.vertices.ravel())),
+            shape=(k, n_points))
+
+
+class SurfaceLocator:
+    """An AABB tree over a mesh for closest-point queries.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The surface; its positions are copied, later changes are not seen.
+
+    Examples
+    --------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> hit = SurfaceLocator(m).project([[0.25, 0.5, 2.0]])
+    >>> hit.positions.round(6).tolist(), hit.face.tolist()
+    ([[0.25, 0.5, 0.0]], [0])
+    """
+
+    def __init__(self, mesh: PolyMesh):
+        if mesh.n_faces == 0:
+            raise MeshError("cannot find closest points on a mesh with no faces")
+        tri, tri_face = mesh.triangles
+        self._V = np.ascontiguousarray(mesh.points)
+        self._F = np.ascontiguousarray(tri, dtype=np.int64)
+        self._tri_face = tri_face
+        self._tree = igl.AABB()
+        self._tree.init(self._V, self._F)
+
+    def project(self, queries) -> SurfacePoints:
+        """Closest surface point of each query.
+
+        Parameters
+        ----------
+        queries : (K, 3) array_like
+
+        Returns
+        -------
+        SurfacePoints
+        """
+        P = np.ascontiguousarray(np.atleast_2d(np.asarray(queries, dtype=np.float64)))
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise MeshError(f"query points must have shape (K, 3), got {P.shape}")
+        if not np.isfinite(P).all():
+            i = int(np.flatnonzero(~np.isfinite(P).all(axis=1))[0])
+            raise MeshError(f"query point {i} has a non-finite coordinate")
+        if len(P) == 0:
+            z = np.zeros((0, 3))
+            return SurfacePoints(np.zeros(0, int), np.zeros((0, 3), int), z, z, np.zeros(0))
+        d2, tri, C = self._tree.squared_distance(self._V, self._F, P)
+        vid = self._F[tri]
+        A, B, Cc = (self._V[vid[:, i]] for i in range(3))
+        w = igl.barycentric_coordinates(np.ascontiguousarray(C), A, B, Cc)
+        # A zero-area triangle has no barycentrics: put the point on its nearest corner.
+        bad = ~np.isfinite(w).all(axis=1)
+        if bad.any():
+            d = np.linalg.norm(self._V[vid[bad]] - C[bad, None, :], axis=2)
+            w[bad] = np.eye(3)[d.argmin(axis=1)]
+        # The closest point lies in the triangle; clean round-off so weights stay convex.
+        w = np.clip(w, 0.0, None)
+        w /= w.sum(axis=1, keepdims=True)
+        return SurfacePoints(self._tri_face[tri], vid, w, C, np.sqrt(np.maximum(d2, 0.0)))

@@ -1,0 +1,105 @@
+"""Rasterizing a curvenet into dense samples and the stencil matrix S.
+
+Each curve gets ``ceil(density × length / mean_edge)`` samples spaced evenly
+by arc length on its rest shape; each sample is a fixed combination of four
+control points (centripetal Catmull-Rom), the rows of S.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import ceil
+
+import numpy as np
+import scipy.sparse as sp
+
+from .curvenet import Curvenet
+from .errors import CurvenetError
+from .spline import CatmullRom
+
+
+@dataclass(frozen=True)
+class Raster:
+    """A rasterized curvenet.
+
+    Attributes
+    ----------
+    S : (M, P) csr_matrix
+        Stencil: sample positions are ``S @ control_points``.
+    samples : (M, 3) array
+        Rest sample positions.
+    curve : (M,) int
+        Index of the curve each sample lies on.
+    param : (M,) float
+        Each sample's curve parameter (segment j spans ``[j, j+1]``).
+    slices : list of slice
+        The rows of each curve's samples.
+    """
+
+    S: sp.csr_matrix
+    samples: np.ndarray
+    curve: np.ndarray
+    param: np.ndarray
+    slices: list
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples M."""
+        return len(self.samples)
+
+
+def curve_splines(net: Curvenet) -> list[CatmullRom]:
+    """The centripetal Catmull-Rom curve of each of the net's curves, knots from rest."""
+    X = net.rest_positions
+    return [CatmullRom(X[c.points], closed=c.closed, name=c.name) for c in net.curves]
+
+
+def rasterize(net: Curvenet, density: float = 5.0) -> Raster:
+    """Sample every curve of a net densely and build the stencil S.
+
+    Parameters
+    ----------
+    net : Curvenet
+        A net with at least one curve.
+    density : float
+        Samples per mean mesh edge length along each curve.
+
+    Returns
+    -------
+    Raster
+
+    Examples
+    --------
+    >>> from facerig.mesh import PolyMesh
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> net = Curvenet(m); ids = [net.add_point(vertex=i) for i in (0, 1)]
+    >>> _ = net.add_curve(ids)
+    >>> r = rasterize(net, density=4.0)
+    >>> r.n_samples, r.S.shape
+    (5, (5, 2))
+    """
+    if not net.curves:
+        raise CurvenetError("the curvenet has no curves to rasterize")
+    if not (np.isfinite(density) and density > 0):
+        raise CurvenetError(f"density must be a positive number, got {density!r}")
+    mean_edge = net.mesh.mean_edge_length()
+    rows, cols, vals, curve_of, params, slices = [], [], [], [], [], []
+    start = 0
+    for k, (c, spline) in enumerate(zip(net.curves, curve_splines(net))):
+        count = max(ceil(density * spline.length() / mean_edge), 2 if not c.closed else 3)
+        if not c.closed:
+            count += 1          # both ends are samples
+        s = spline.arclength_parameters(count)
+        idx, w = spline.stencil(s)
+        gidx = np.asarray(c.points)[idx]
+        rows.append(np.repeat(np.arange(start, start + count), 4))
+        cols.append(gidx.ravel())
+        vals.append(w.ravel())
+        curve_of.append(np.full(count, k))
+        params.append(s)
+        slices.append(slice(start, start + count))
+        start += count
+    S = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(start, net.n_points))
+    S.eliminate_zeros()
+    return Raster(S, S @ net.rest_positions, np.concatenate(curve_of), np.concatenate(params), slices)

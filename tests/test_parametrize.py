@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+
+from facerig.curvenet import Curvenet
+from facerig.parametrize import parametrize
+from facerig.solver import SparseCholesky
+from tests.conftest import grid_mesh
+
+
+def _loop_net(mesh, centre, radius, count=12):
+    net = Curvenet(mesh)
+    th = np.linspace(0, 2 * np.pi, count + 1)[:-1]
+    P = np.stack([centre[0] + radius * np.cos(th), centre[1] + radius * np.sin(th), 0 * th], 1)
+    ids = net.add_points(positions=P)
+    net.add_curve(ids, closed=True, name="loop")
+    return net, ids
+
+
+@pytest.mark.parametrize("kind", ["quad", "tri", "mixed"])
+def test_linear_map_reproduced_inside_planar_patch(kind):
+    # The patch is the whole planar mesh, its curvenet the rim: the linear map is
+    # then the exact minimiser up to the soft constraints at the rim.
+    m = grid_mesh(30, 30, kind, jitter=0.3)
+    m = m.with_points(m.points * 10.0)
+    net = Curvenet(m)
+    ids = net.add_points(vertices=m.boundary_loops[0][::2])
+    net.add_curve(ids, closed=True, name="rim")
+    X = net.rest_positions
+    lin = lambda p: 0.7 * p[..., 0] - 1.3 * p[..., 1] + 0.2  # noqa: E731
+    for i in ids:
+        net.set_weight("lin", i, lin(X[i]))
+    x = parametrize(m, net)["lin"]
+    P = m.points
+    inside = (P[:, :2].min(axis=1) > 1.0) & (P[:, :2].max(axis=1) < 9.0)
+    assert abs(x - lin(P))[inside].max() < 1e-3 * np.ptp(lin(P))
+
+
+def test_maps_together_equal_maps_alone():
+    m = grid_mesh(20, 20, "quad", jitter=0.2)
+    net, ids = _loop_net(m, (0.5, 0.5), 0.3)
+    rng = np.random.default_rng(0)
+    for name in ("a", "b", "c"):
+        for i in ids[::3]:
+            net.set_weight(name, i, rng.uniform())
+    together = parametrize(m, net)
+    for name in ("a", "b", "c"):
+        alone = parametrize(m, net, maps=[name], binding=together.binding)
+        assert abs(alone[name] - together[name]).max() < 1e-13
+
+
+def test_weight_edit_reuses_the_factorization():
+    m = grid_mesh(20, 20)
+    net, ids = _loop_net(m, (0.5, 0.5), 0.3)
+    net.set_weight("u", ids[0], 1.0)
+    net.set_weight("u", ids[6], 0.0)
+    first = parametrize(m, net)
+    before = SparseCholesky.factorizations
+    net.set_weight("u", ids[3], 0.25)
+    again = parametrize(m, net, binding=first.binding)
+    assert SparseCholesky.factorizations == before
+    assert not np.allclose(again["u"], first["u"])
+    fresh = parametrize(m, net)
+    assert SparseCholesky.factorizations == before + 1
+    assert abs(fresh["u"] - again["u"]).max() < 1e-12
+
+
+def test_stale_binding_refused():
+    m = grid_mesh(10, 10)
+    net, ids = _loop_net(m, (0.5, 0.5), 0.3)
+    net.set_weight("u", ids[0], 1.0)
+    p = parametrize(m, net)
+    net.insert_point("loop", 1, position=[0.8, 0.6, 0])
+    with pytest.raises(Exception, match="changed"):
+        parametrize(m, net, binding=p.binding)
+
+
+def test_unreached_component_gets_fill_and_is_reported():
+    a = grid_mesh(10, 10)
+    b = grid_mesh(4, 4)
+    from facerig.mesh import PolyMesh
+    m = PolyMesh(np.vstack([a.points, b.points + [3, 0, 0]]),
+                 np.concatenate([a.face_counts, b.face_counts]),
+                 np.concatenate([a.face_indices, b.face_indices + a.n_points]))
+    net, ids = _loop_net(m, (0.5, 0.5), 0.3)
+    net.set_weight("u", ids[0], 1.0)
+    p = parametrize(m, net, fill=-7.0)
+    assert p.unreached == [1]
+    assert (p["u"][a.n_points:] == -7.0).all()
+    assert np.isfinite(p["u"]).all()
+    assert abs(p["u"][: a.n_points] - 1.0).max() < 1e-9
+
+
+def test_residuals_are_small_on_consistent_data():
+    m = grid_mesh(30, 30)
+    net, ids = _loop_net(m, (0.5, 0.5), 0.3)
+    for i in ids:
+        net.set_weight("c", i, 2.0)
+    p = parametrize(m, net)
+    assert p.residuals["c"].shape == (p.binding.raster.n_samples,)
+    assert p.residuals["c"].max() < 1e-9
