@@ -30,10 +30,8 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from contextlib import contextmanager
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, ClassVar
@@ -41,6 +39,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import FormatError, GraphError
+from .io import atomic_write
 from .mesh import PolyMesh
 
 FORMAT = "facerig.graph"
@@ -600,7 +599,10 @@ class Graph:
     # ---- introspection
 
     def stats(self) -> dict[str, dict[str, float]]:
-        """Per node: ``{"computes": int, "seconds": float}`` since the last reset."""
+        """Per node: ``{"computes": int, "seconds": float}`` since the last reset.
+
+        ``seconds`` is the node's own ``compute`` time, excluding its inputs'.
+        """
         return {n: dict(s) for n, s in self._stats.items()}
 
     def reset_stats(self) -> None:
@@ -610,11 +612,13 @@ class Graph:
 
     def to_dot(self) -> str:
         """The graph in Graphviz dot: one box per node, one labelled edge per connection."""
-        q = json.dumps  # a JSON string is a valid dot quoted string
+        q = json.dumps  # a JSON string is a valid dot quoted string ("\n" included)
         lines = ["digraph facerig {", "  node [shape=box];"]
-        lines += [f"  {q(n)} [label={q(n + chr(10) + node.type_name)}];" for n, node in self._nodes.items()]
-        lines += [f"  {q(s)} -> {q(d)} [label={q(so + ' -> ' + di)}];"
-                  for (d, di), (s, so) in self._sources.items()]
+        for n, node in self._nodes.items():
+            label = f"{n}\n{node.type_name}"
+            lines.append(f"  {q(n)} [label={q(label)}];")
+        for (d, di), (s, so) in self._sources.items():
+            lines.append(f"  {q(s)} -> {q(d)} [label={q(f'{so} -> {di}')}];")
         return "\n".join(lines + ["}"]) + "\n"
 
     # ---- saving
@@ -663,15 +667,17 @@ class Graph:
             if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) \
                     or not isinstance(entry.get("type"), str):
                 raise FormatError(f"graph node entry {entry!r} needs a 'name' and a 'type'")
-            name = entry["name"]
-            ntype = node_type(entry["type"])
+            name, ntype = entry["name"], node_type(entry["type"])
+            node_data, values = entry.get("data", {}), entry.get("values", {})
+            if not isinstance(node_data, dict) or not isinstance(values, dict):
+                raise FormatError(f"graph node {name!r}: 'data' and 'values' must be objects")
             prefix = f"nodes/{name}/"
             own = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
             try:
-                graph.add(ntype.from_json(entry.get("data", {}), own, context), name)
-            except GraphError as e:
+                graph.add(ntype.from_json(node_data, own, context), name)
+            except (GraphError, TypeError) as e:  # TypeError: parameters the class does not take
                 raise FormatError(f"graph node {name!r}: {e}") from e
-            for port, raw in entry.get("values", {}).items():
+            for port, raw in values.items():
                 p = ntype.inputs.get(port)
                 if p is None:
                     raise FormatError(f"graph value for unknown input {name}.{port} ({ntype.type_name})")
@@ -774,22 +780,6 @@ def _decode(data: Any, arrays: Mapping[str, np.ndarray]) -> Any:
     return data
 
 
-@contextmanager
-def _atomic_write(path: str):
-    """A binary file object whose contents replace `path` only on success."""
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)),
-                               prefix=os.path.basename(path) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def write_document(path: str | os.PathLike, doc: dict, arrays: Mapping[str, np.ndarray]) -> None:
     """Atomically write `doc` as JSON to `path` and `arrays` to ``path + ".npz"``.
 
@@ -803,10 +793,10 @@ def write_document(path: str | os.PathLike, doc: dict, arrays: Mapping[str, np.n
         raise FormatError(f"{path}: cannot write as JSON: {e}") from e
     sidecar = path + ".npz"
     if arrays:
-        with _atomic_write(sidecar) as f:
+        with atomic_write(sidecar) as f:
             np.savez(f, **arrays)
-    with _atomic_write(path) as f:
-        f.write(text.encode("utf-8"))
+    with atomic_write(path, "w") as f:
+        f.write(text)
     if not arrays and os.path.exists(sidecar):
         os.remove(sidecar)
 

@@ -72,7 +72,7 @@ class RemapSpline:
                 if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)) \
                         or not np.isfinite(x):
                     raise RigError(f"remap key {i}: {field} must be a finite number, got {x!r}")
-            if basis not in _CODE:
+            if not isinstance(basis, str) or basis not in _CODE:
                 raise RigError(f"remap key {i}: unknown basis {basis!r}; valid: {', '.join(BASES)}")
             parsed.append((float(position), float(value), basis))
         if not parsed:
@@ -113,6 +113,7 @@ class RemapSpline:
         v0, dv, code = v[i], v[i + 1] - v[i], self._code[i]
         s = t * t * (3.0 - 2.0 * t)
         hermite = v0 + s * dv + h * ((t ** 3 - 2 * t ** 2 + t) * self._m0[i] + (t ** 3 - t ** 2) * self._m1[i])
+        # One choice per basis, in BASES order.
         y = np.choose(code, [v0, v0 + t * dv, hermite, hermite, v0 + s * dv])
         y = np.where(x < p[0], v[0], np.where(x >= p[-1], v[-1], y))
         return np.where(np.isnan(x), np.nan, y)

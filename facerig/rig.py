@@ -151,6 +151,8 @@ class Rig:
         driven: dict[str, str] = {}
         for name, ports in control_inputs.items():
             self._control(name)
+            if isinstance(ports, str) or not all(isinstance(p, str) for p in ports):
+                raise RigError(f"control {name!r}: inputs must be a list of 'node.port' strings, got {ports!r}")
             for port in ports:
                 if port in driven:
                     raise RigError(f"graph input {port!r} is driven by both {driven[port]!r} and {name!r}")

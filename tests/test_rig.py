@@ -13,30 +13,41 @@ import pytest
 
 from facerig.errors import FormatError, RigError
 from facerig.graph import Graph, Node, Port, register_node
+from facerig.mesh import PolyMesh
 from facerig.remap import RemapNode, RemapSpline
 from facerig.rig import Control, Rig
 
 REST = np.random.default_rng(3).normal(size=(6, 3))
+MESH = PolyMesh(REST, [3, 3], [0, 1, 2, 3, 4, 5])
 
 
 @register_node
 class RSolve(Node):
     """Weight map from points, standing in for a parametrization solve.
 
-    Holds a "heavy" derived matrix rebuilt from its parameters on load, as a
-    Profile Mover rebuilds its factorization rather than storing it.
+    Like a Profile Mover it holds a shared mesh and a derived "factorization";
+    it saves only its parameters, resolves the mesh from the load context and
+    rebuilds the factorization.
     """
 
     type_name = "test_rig.Solve"
     inputs = {"points": Port("points")}
     outputs = {"map": Port("array")}
 
-    def __init__(self, axis):
+    def __init__(self, mesh, axis):
         super().__init__(axis=axis)
-        self.heavy = np.eye(3)[axis]      # derived, not saved
+        self.mesh = mesh
+        self.factor = np.linalg.cholesky(mesh.points.T @ mesh.points + np.eye(3))
+
+    def to_json(self, arrays):
+        return {"axis": self.params["axis"]}
+
+    @classmethod
+    def from_json(cls, data, arrays, context):
+        return cls(context["mesh"], data["axis"])
 
     def compute(self, points):
-        return {"map": np.clip(points @ self.heavy * 0.5 + 0.5, 0.0, 1.0)}
+        return {"map": np.clip(points[:, self.params["axis"]] * 0.5 + 0.5, 0.0, 1.0)}
 
 
 @register_node
@@ -65,7 +76,7 @@ class RRest(Node):
 def build_rig():
     g = Graph()
     g.add(RRest(), "rest")
-    g.add(RSolve(0), "solve")
+    g.add(RSolve(MESH, 0), "solve")
     g.add(RemapNode(), "remap")
     g.add(RDeform([0.0, 1.0, 0.0]), "smile")
     g.add(RDeform([0.0, 0.0, -1.0]), "blink")
@@ -199,11 +210,14 @@ def test_save_load_identical_poses(tmp_path):
     doc = json.loads(path.read_text())
     assert doc["format"] == "facerig.rig" and doc["version"] == 1
     assert (tmp_path / "face.rig.json.npz").exists()
-    again = Rig.load(path)
+    assert "factor" not in path.read_text()
+    again = Rig.load(path, context={"mesh": MESH})
     assert again.controls == rig.controls and again.expressions == rig.expressions
     assert again.metadata == {"author": "tests"}
     np.testing.assert_array_equal(again.rest_points, REST)
-    np.testing.assert_array_equal(again.graph.nodes["solve"].heavy, [1.0, 0.0, 0.0])   # rebuilt
+    solve = again.graph.nodes["solve"]
+    assert solve.mesh is MESH
+    np.testing.assert_array_equal(solve.factor, rig.graph.nodes["solve"].factor)      # rebuilt
     for values in ({}, {"smile": 0.7}, {"smile": 0.1, "blink": 1.9}):
         assert np.array_equal(again.pose(**values), rig.pose(**values))           # bit-identical
     for name in rig.expressions:
