@@ -1,0 +1,607 @@
+"""Reading and writing meshes, and writing files atomically.
+
+Meshes are read from OBJ, PLY and OFF through pymeshlab, and from USD
+(``.usda``, ``.usdc``, ``.usd``) through ``pxr``. OBJ, PLY and OFF are
+written here with numpy, so polygons are kept as they are (pymeshlab's
+``Mesh`` constructor only takes triangles); USD goes through
+:mod:`facerig.usd`.
+
+Every file facerig writes goes through :func:`atomic_write` or
+:func:`atomic_path`: the data lands in a temporary file next to the target
+and is renamed over it only once complete, so a failed or interrupted write
+never leaves a half-written file or clobbers the previous one.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import secrets
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from .errors import MeshError
+from .mesh import PolyMesh
+
+__all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh",
+           "MESH_EXTENSIONS", "USD_EXTENSIONS"]
+
+#: Extensions read and written through pymeshlab / numpy.
+MESH_EXTENSIONS = (".obj", ".ply", ".off")
+#: Extensions read and written through pxr.
+USD_EXTENSIONS = (".usda", ".usdc", ".usd")
+_SUPPORTED = ", ".join(MESH_EXTENSIONS + USD_EXTENSIONS)
+
+
+def _read_umask() -> int:
+    # os.umask can only be read by setting it; do that once, at import,
+    # rather than racing other threads on every write.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
+def _temp_name(path: Path, suffix: str) -> Path:
+    # A fresh random name rather than a pre-created file: some writers
+    # (USD's CreateNew) refuse to write over an existing file.
+    while True:
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp{suffix}")
+        if not tmp.exists():
+            return tmp
+
+
+def _fsync_dir(directory: Path) -> None:
+    # Make the rename itself durable; not every platform can open a folder.
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _final_mode(path: Path) -> int:
+    # Keep an existing file's permissions; a new file gets the usual 0666 &
+    # ~umask instead of the 0600 a private temporary file would carry over.
+    try:
+        return path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        return 0o666 & ~_UMASK
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    os.chmod(tmp, _final_mode(path))
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _remove_quietly(tmp: Path) -> None:
+    try:
+        tmp.unlink()
+    except FileNotFoundError:
+        pass
+
+
+@contextmanager
+def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
+    """Open a temporary file that replaces ``path`` only if the block succeeds.
+
+    The temporary file lives in the same directory as ``path`` (so the final
+    ``os.replace`` is atomic), is flushed and fsynced before the rename, and
+    is removed if the block raises, leaving any existing file untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    mode : {"wb", "w"}
+        Binary, or text (UTF-8, ``\\n`` line endings).
+
+    Yields
+    ------
+    file object
+        The open temporary file.
+
+    Example
+    -------
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> with atomic_write(os.path.join(d, "a.txt"), "w") as f:
+    ...     _ = f.write("hello")
+    >>> open(os.path.join(d, "a.txt")).read()
+    'hello'
+    """
+    if mode not in ("wb", "w"):
+        raise ValueError(f"atomic_write mode must be 'wb' or 'w', got {mode!r}")
+    path = Path(path)
+    tmp = _temp_name(path, ".tmp")
+    kwargs = {"encoding": "utf-8", "newline": "\n"} if mode == "w" else {}
+    try:
+        with open(tmp, mode.replace("w", "x"), **kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        _commit(tmp, path)
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path that is renamed over ``path`` if the block succeeds.
+
+    For libraries that want a file name rather than a file object. The
+    temporary path is in the same directory and ends with the same extension
+    as ``path`` (or ``suffix``), since pymeshlab and USD choose the format
+    from it. It does not exist yet; the block must create it. On failure it
+    is removed and an existing file at ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    suffix : str, optional
+        Extension of the temporary file, default ``path``'s own.
+
+    Yields
+    ------
+    pathlib.Path
+        Where to write.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the block finished without creating the temporary file.
+
+    Example
+    -------
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> with atomic_path(os.path.join(d, "b.txt")) as tmp:
+    ...     _ = tmp.write_text("hi")
+    >>> open(os.path.join(d, "b.txt")).read()
+    'hi'
+    """
+    path = Path(path)
+    tmp = _temp_name(path, path.suffix if suffix is None else suffix)
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise FileNotFoundError(f"{path}: nothing was written to the temporary file {tmp}")
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        _commit(tmp, path)
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+
+
+# -- reading --------------------------------------------------------------
+
+
+def _check_readable(path: Path) -> str:
+    ext = path.suffix.lower()
+    if ext not in MESH_EXTENSIONS + USD_EXTENSIONS:
+        raise MeshError(f"{path}: unknown mesh format {path.suffix!r}; supported: {_SUPPORTED}")
+    if not path.exists():
+        raise MeshError(f"{path}: no such file")
+    if not path.is_file():
+        raise MeshError(f"{path}: not a file")
+    if not os.access(path, os.R_OK):
+        raise MeshError(f"{path}: not readable (permission denied)")
+    if path.stat().st_size == 0:
+        raise MeshError(f"{path}: the file is empty")
+    return ext
+
+
+def read_mesh(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
+    """Read a polygon mesh from OBJ, PLY, OFF or USD.
+
+    Points keep the file's order, including points no face uses and points
+    at the same position (neither is dropped or merged). OBJ faces keep the
+    file's corner order; PLY and OFF faces come from pymeshlab, which may
+    start a polygon at a different corner (same cycle, same orientation).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.obj``, ``.ply``, ``.off``, ``.usda``, ``.usdc`` or ``.usd``.
+    prim : str, optional
+        USD only: path of the ``UsdGeomMesh`` prim; default the first mesh
+        on the stage.
+
+    Returns
+    -------
+    PolyMesh
+
+    Raises
+    ------
+    MeshError
+        If the file is missing, unreadable, empty, of unknown format or
+        malformed; the message names the file and, for OBJ, the line.
+
+    Example
+    -------
+    >>> mesh = read_mesh("face.obj")  # doctest: +SKIP
+    >>> mesh.n_points, mesh.n_faces   # doctest: +SKIP
+    (26719, 26384)
+    """
+    path = Path(path)
+    ext = _check_readable(path)
+    if ext in USD_EXTENSIONS:
+        from .usd import read_mesh_usd
+        return read_mesh_usd(path, prim=prim)
+    if prim is not None:
+        raise MeshError(f"{path}: prim= applies to USD files only")
+    if ext == ".obj":
+        return _read_obj(path)
+    if ext == ".off":
+        return _read_off(path)
+    return _read_pymeshlab(path, _ply_header_counts(path))
+
+
+def _load_pymeshlab(path: Path):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    try:
+        ms.load_new_mesh(str(path))
+    except pymeshlab.PyMeshLabException as e:
+        detail = " ".join(str(e).split())
+        raise MeshError(f"{path}: cannot be read as a mesh ({detail})") from None
+    # The caller must hold the MeshSet: the mesh dies with it.
+    return ms
+
+
+def _polygons(path: Path, m) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        polys = m.polygonal_face_list()
+    except MemoryError:
+        # What pymeshlab raises (std::bad_alloc) when its triangles cannot be
+        # merged back into polygons: degenerate or overlapping faces.
+        raise MeshError(f"{path}: pymeshlab cannot rebuild the polygons "
+                        "(a degenerate face, or faces overlapping on an edge?)") from None
+    if not polys:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    counts = np.fromiter(map(len, polys), dtype=np.int64, count=len(polys))
+    return counts, np.concatenate(polys).astype(np.int64)
+
+
+def _read_pymeshlab(path: Path, expected: tuple[int, int]) -> PolyMesh:
+    """Read through pymeshlab (PLY), checked against the header's counts."""
+    n_points, n_faces = expected
+    ms = _load_pymeshlab(path)
+    m = ms.current_mesh()
+    # pymeshlab silently drops points with non-finite coordinates and faces
+    # naming missing points; the header's counts catch both.
+    if m.vertex_number() != n_points:
+        raise MeshError(
+            f"{path}: the header declares {n_points} points but {m.vertex_number()} "
+            "could be read (a truncated file, a non-finite coordinate, or a bad face?)"
+        )
+    counts, indices = _polygons(path, m)
+    if len(counts) != n_faces:
+        raise MeshError(
+            f"{path}: the header declares {n_faces} faces but {len(counts)} could be "
+            "read (a face naming a missing point, or a degenerate face?)"
+        )
+    return PolyMesh(m.vertex_matrix(), counts, indices)
+
+
+def _ply_header_counts(path: Path) -> tuple[int, int]:
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            raise MeshError(f"{path}, line 1: not a PLY file (no 'ply' magic)")
+        counts = {}
+        for lineno in range(2, 10_000):
+            line = f.readline()
+            if not line:
+                break
+            words = line.split()
+            if words[:1] == [b"end_header"]:
+                if b"vertex" not in counts:
+                    raise MeshError(f"{path}: the PLY header has no vertex element")
+                return counts[b"vertex"], counts.get(b"face", 0)
+            if words[:1] == [b"element"]:
+                if len(words) != 3 or not words[2].isdigit():
+                    raise MeshError(f"{path}, line {lineno}: malformed element line {line!r}")
+                counts[words[1]] = int(words[2])
+    raise MeshError(f"{path}: the PLY header has no end_header")
+
+
+def _read_off(path: Path) -> PolyMesh:
+    """Parse OFF in numpy: pymeshlab's OFF loader scrambles polygons of five or
+    more corners (it triangulates them with face-local indices)."""
+    lines = path.read_bytes().splitlines()
+    # Comments and blank lines carry no data; keep each data line's number.
+    data = [(i, ln.split(b"#", 1)[0].split()) for i, ln in enumerate(lines)]
+    data = [(i, w) for i, w in data if w]
+    if not data or not data[0][1][0].endswith(b"OFF"):
+        raise MeshError(f"{path}, line 1: not an OFF file (no 'OFF' magic)")
+    head = data[0][1][1:]
+    body = data[1:]
+    if len(head) < 2:
+        if not body:
+            raise MeshError(f"{path}: truncated OFF header")
+        head, body = body[0][1], body[1:]
+    try:
+        n_points, n_faces = int(head[0]), int(head[1])
+    except (ValueError, IndexError):
+        raise MeshError(f"{path}, line {data[0][0] + 1}: malformed OFF counts") from None
+    if len(body) < n_points + n_faces:
+        raise MeshError(f"{path}: truncated: the header declares {n_points} points and {n_faces} "
+                        f"faces but there are {len(body)} data lines")
+    vrows, frows = body[:n_points], body[n_points:n_points + n_faces]
+    width = np.fromiter((len(w) for _, w in vrows), dtype=np.int64, count=n_points)
+    if (width < 3).any():
+        k = int(np.flatnonzero(width < 3)[0])
+        raise MeshError(f"{path}, line {vrows[k][0] + 1}: a point needs 3 coordinates")
+    try:
+        points = np.array([w[:3] for _, w in vrows]).astype(np.float64).reshape(n_points, 3)
+    except ValueError:
+        raise MeshError(f"{path}: unreadable point coordinates") from None
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{path}, line {vrows[int(np.flatnonzero(bad)[0])][0] + 1}: non-finite coordinate")
+    try:
+        counts = np.array([int(w[0]) for _, w in frows], dtype=np.int64)
+        # Tokens after a face's corners (a colour) are ignored.
+        flat = [t for (_, w), c in zip(frows, counts.tolist()) for t in w[1:c + 1]]
+        indices = np.array(flat).astype(np.int64) if flat else np.zeros(0, np.int64)
+    except ValueError:
+        raise MeshError(f"{path}: unreadable face indices") from None
+    have = np.fromiter((len(w) - 1 for _, w in frows), dtype=np.int64, count=n_faces)
+    short = (have < counts) | (counts < 3)
+    if short.any():
+        k = int(np.flatnonzero(short)[0])
+        raise MeshError(f"{path}, line {frows[k][0] + 1}: a face needs at least 3 corners, all listed")
+    corner_face = np.repeat(np.arange(n_faces), counts)
+    bad = (indices < 0) | (indices >= n_points)
+    if bad.any():
+        k = int(corner_face[np.flatnonzero(bad)[0]])
+        raise MeshError(f"{path}, line {frows[k][0] + 1}: face refers to a point that does not exist "
+                        f"(there are {n_points} points)")
+    return PolyMesh(points, counts, indices)
+
+
+_SLASH_TAIL = re.compile(rb"/\S*")
+_V_LINE = re.compile(rb"^v[ \t]+([^\n]*)", re.M)
+_F_LINE = re.compile(rb"^f[ \t]+([^\n]*)", re.M)
+
+
+def _line_of(data: bytes, pattern: re.Pattern, k: int) -> tuple[int, str]:
+    """Line number and text of the k-th match; only needed for an error."""
+    m = next(itertools.islice(pattern.finditer(data), k, None))
+    return data.count(b"\n", 0, m.start()) + 1, m.group(0).decode(errors="replace").strip()
+
+
+def _numbers(blob: bytes, dtype) -> np.ndarray | None:
+    """All whitespace-separated numbers of ``blob`` in one C call, or None if one is unreadable."""
+    with warnings.catch_warnings():
+        # NumPy warns (and will raise) when it meets a token it cannot parse.
+        warnings.simplefilter("error", DeprecationWarning)
+        try:
+            return np.fromstring(blob, dtype=dtype, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+
+
+def _read_obj(path: Path) -> PolyMesh:
+    """Scan an OBJ in numpy, then cross-check with pymeshlab.
+
+    pymeshlab alone silently drops points with non-finite coordinates and
+    faces naming missing points; the scan finds them and names the line.
+    """
+    data = path.read_bytes()
+    vrows = _V_LINE.findall(data)
+    if not vrows:
+        raise MeshError(f"{path}: no vertex ('v') lines; not an OBJ mesh, or a garbled file")
+    points = _obj_points(path, data, vrows)
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        line, text = _line_of(data, _V_LINE, int(np.flatnonzero(bad)[0]))
+        raise MeshError(f"{path}, line {line}: non-finite coordinate in {text!r}")
+    counts, indices = _obj_faces(path, data, _F_LINE.findall(data), len(points))
+
+    ms = _load_pymeshlab(path)
+    m = ms.current_mesh()
+    # pymeshlab keeps unused and coincident points, in the file's order, so
+    # any difference means the two readers disagree about the file. Faces
+    # come from the scan, in the file's corner order: pymeshlab drops some
+    # degenerate faces and its polygonal_face_list() fails on them.
+    if m.vertex_number() != len(points):
+        raise MeshError(f"{path}: {len(points)} 'v' lines but pymeshlab read {m.vertex_number()} points")
+    scale = float(np.abs(points).max(initial=0.0))
+    if not np.allclose(m.vertex_matrix(), points, rtol=1e-12, atol=1e-12 * scale):
+        raise MeshError(f"{path}: pymeshlab read the points in another order or with other values")
+    return PolyMesh(points, counts, indices)
+
+
+def _obj_points(path: Path, data: bytes, vrows: list[bytes]) -> np.ndarray:
+    values = _numbers(b"\n".join(vrows), np.float64)
+    if values is not None and values.size == 3 * len(vrows):
+        return values.reshape(-1, 3)
+    # Slow path: extra columns (w, vertex colours), or a bad line to find.
+    rows = [r.split() for r in vrows]
+    width = np.fromiter(map(len, rows), dtype=np.int64, count=len(rows))
+    if (width < 3).any():
+        line, text = _line_of(data, _V_LINE, int(np.flatnonzero(width < 3)[0]))
+        raise MeshError(f"{path}, line {line}: a vertex needs 3 coordinates, got {text!r}")
+    try:
+        return np.array([r[:3] for r in rows]).astype(np.float64)
+    except ValueError:
+        for k, r in enumerate(rows):
+            try:
+                [float(x) for x in r[:3]]
+            except ValueError:
+                line, text = _line_of(data, _V_LINE, k)
+                raise MeshError(f"{path}, line {line}: unreadable coordinates in {text!r}") from None
+        raise
+
+
+def _obj_faces(path: Path, data: bytes, frows: list[bytes], n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    if not frows:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # Keep only the point index of each v/vt/vn corner.
+    blob = _SLASH_TAIL.sub(b"", b"\n".join(frows))
+    # Corners per face = tokens per line: count token starts per line.
+    b = np.frombuffer(blob, dtype=np.uint8)
+    space = (b == 32) | (b == 9) | (b == 13) | (b == 10)
+    start = ~space
+    start[1:] &= space[:-1]
+    line_id = np.cumsum(b == 10)
+    counts = np.bincount(line_id[start], minlength=len(frows))
+    if (counts < 3).any():
+        line, text = _line_of(data, _F_LINE, int(np.flatnonzero(counts < 3)[0]))
+        raise MeshError(f"{path}, line {line}: a face needs at least 3 corners, got {text!r}")
+    idx = _numbers(blob, np.int64)
+    if idx is None or idx.size != counts.sum():
+        for k, r in enumerate(_SLASH_TAIL.sub(b"", r).split() for r in frows):
+            try:
+                [int(t) for t in r]
+            except ValueError:
+                line, text = _line_of(data, _F_LINE, k)
+                raise MeshError(f"{path}, line {line}: unreadable face indices in {text!r}") from None
+        raise MeshError(f"{path}: unreadable face indices")
+    corner_face = np.repeat(np.arange(len(frows)), counts)
+    # OBJ indices are 1-based; negative ones count back from the last point
+    # defined before the face, so they need the lines' order.
+    if (idx < 0).any():
+        vpos = np.array([m.start() for m in _V_LINE.finditer(data)])
+        fpos = np.array([m.start() for m in _F_LINE.finditer(data)])
+        seen = np.searchsorted(vpos, fpos)[corner_face]
+        zero = idx == 0
+        idx = np.where(idx > 0, idx - 1, seen + idx)
+        bad = zero | (idx < 0) | (idx >= n_points)
+    else:
+        idx = idx - 1
+        bad = (idx < 0) | (idx >= n_points)
+    if bad.any():
+        k = int(corner_face[np.flatnonzero(bad)[0]])
+        line, text = _line_of(data, _F_LINE, k)
+        raise MeshError(f"{path}, line {line}: face refers to a point that does not exist "
+                        f"(the file has {n_points} points): {text!r}")
+    return counts, idx
+
+
+# -- writing --------------------------------------------------------------
+
+
+def _format_rows(prefix: str, values: np.ndarray, fmt: str, suffix: str = "") -> bytes:
+    # One C-level %-format over the whole array is an order of magnitude
+    # faster than np.savetxt's per-row loop.
+    n, k = values.shape
+    line = prefix + " ".join([fmt] * k) + suffix + "\n"
+    return ((line * n) % tuple(values.ravel().tolist())).encode("ascii")
+
+
+def _format_faces(prefix: str, counts: np.ndarray, indices: np.ndarray, with_count: bool) -> bytes:
+    uniq, inv = np.unique(counts, return_inverse=True)
+    lines = np.array([prefix + ("%d " % c if with_count else "") + " ".join(["%d"] * c) + "\n"
+                      for c in uniq.tolist()], dtype=object)
+    return ("".join(lines[inv].tolist()) % tuple(indices.tolist())).encode("ascii")
+
+
+# %.17g round-trips every float64 exactly.
+_FLOAT = "%.17g"
+
+
+def _write_obj(f, points, counts, indices) -> None:
+    f.write(b"# written by facerig\n")
+    f.write(_format_rows("v ", points, _FLOAT))
+    f.write(_format_faces("f ", counts, indices + 1, with_count=False))
+
+
+def _write_off(f, points, counts, indices) -> None:
+    f.write(b"OFF\n%d %d 0\n" % (len(points), len(counts)))
+    f.write(_format_rows("", points, _FLOAT))
+    f.write(_format_faces("", counts, indices, with_count=True))
+
+
+def _write_ply(f, points, counts, indices) -> None:
+    count_type, count_dtype = ("uchar", "<u1") if counts.max(initial=0) < 256 else ("int", "<i4")
+    f.write(
+        ("ply\nformat binary_little_endian 1.0\ncomment written by facerig\n"
+         f"element vertex {len(points)}\n"
+         "property double x\nproperty double y\nproperty double z\n"
+         f"element face {len(counts)}\n"
+         f"property list {count_type} int vertex_indices\nend_header\n").encode("ascii")
+    )
+    f.write(np.ascontiguousarray(points, dtype="<f8").tobytes())
+    # Each face record is its count then its indices; scatter both into one
+    # byte buffer instead of packing face by face.
+    csize = np.dtype(count_dtype).itemsize
+    record = csize + 4 * counts
+    buf = np.empty(int(record.sum()), dtype=np.uint8)
+    is_count = np.zeros(buf.size, dtype=bool)
+    starts = np.concatenate([[0], np.cumsum(record)[:-1]])
+    for b in range(csize):
+        is_count[starts + b] = True
+    buf[is_count] = counts.astype(count_dtype).view(np.uint8)
+    buf[~is_count] = indices.astype("<i4").view(np.uint8)
+    f.write(buf.tobytes())
+
+
+_MESH_WRITERS = {".obj": _write_obj, ".ply": _write_ply, ".off": _write_off}
+
+
+def write_mesh(path: str | os.PathLike, mesh: PolyMesh, points=None) -> None:
+    """Write a polygon mesh to OBJ, PLY, OFF or USD, atomically.
+
+    Polygons are kept. OBJ and OFF are text with float64 coordinates written
+    exactly (``%.17g``); PLY is binary little-endian with double coordinates;
+    USD is a single ``UsdGeomMesh`` (see :func:`facerig.usd.write_mesh_usd`,
+    float32 points, ``upAxis`` Y, ``metersPerUnit`` 0.01).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file; the extension picks the format.
+    mesh : PolyMesh
+        Connectivity (and positions, unless ``points`` is given).
+    points : (N, 3) array_like, optional
+        Positions to write instead of ``mesh.points``.
+
+    Raises
+    ------
+    MeshError
+        If the extension is unknown or ``points`` has the wrong shape or a
+        non-finite value. Nothing is written then.
+
+    Example
+    -------
+    >>> write_mesh("posed.obj", mesh, points=posed)  # doctest: +SKIP
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext in USD_EXTENSIONS:
+        from .usd import write_mesh_usd
+        write_mesh_usd(path, mesh, points=points)
+        return
+    writer = _MESH_WRITERS.get(ext)
+    if writer is None:
+        raise MeshError(f"{path}: unknown mesh format {path.suffix!r}; supported: {_SUPPORTED}")
+    if points is not None:
+        try:
+            mesh = mesh.with_points(points)
+        except MeshError as e:
+            raise MeshError(f"{path}: {e}") from None
+    with atomic_write(path, "wb") as f:
+        writer(f, mesh.points, mesh.face_counts, mesh.face_indices)

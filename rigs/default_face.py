@@ -1,0 +1,446 @@
+"""The built-in default face: a procedural, quad-dominant stylised head.
+
+The head is one structured grid. Rings run around the head from a pole at
+the crown down to an open neck; columns run from the front centre line
+(column 0, ``x = 0``) round the back. The mouth is a slit along one ring:
+the ring's vertices between the two mouth corners are doubled, the upper
+copies closing the upper lip and the lower copies the lower lip, so the
+lips are separate sheets of faces meeting only at the corners. The slit's
+rim (the inner lip seam) continues inward as a tube that closes into a
+pouch, the mouth bag. The only boundary is the neck.
+
+Shape comes from a smooth base head (a swept ellipse profile, embedded by
+construction) bent by shears ``z += f(x, y) w(z)`` with ``1 + f w' > 0``.
+Each shear is a diffeomorphism of space, so the bent head, lips and mouth
+bag cannot intersect themselves or each other if the base ones do not, at
+any resolution.
+
+Units are cm, +y up, the face looks down +z and +x is the character's own
+left. The mesh is mirror symmetric about ``x = 0`` exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from facerig.mesh import PolyMesh
+
+# -- base head ----------------------------------------------------------------
+# The generatrix is parametrised by a polar angle phi: an ellipse arc from the
+# crown (phi = 0) to the widest ring (phi = pi/2), then a straight descent in y
+# while the radius eases into the neck.
+_YC = 3.0            # height of the widest ring
+_RY = 10.0           # crown at _YC + _RY
+_AX = 7.5            # half-width of the skull
+_AZ_FRONT = 9.5      # front semi-axis of the skull
+_AZ_BACK = 10.0      # back semi-axis (the occiput sticks out further)
+_Z0 = -0.3           # the skull's centre along z
+_T_NECK = 1.35       # phi - pi/2 where the neck radius is reached
+_T_END = 1.9         # phi - pi/2 at the neck opening: y = 3 - 19 = -16
+_RHO_NECK = 0.7      # neck radius as a fraction of the skull's
+_PHI_END = np.pi / 2 + _T_END
+
+# -- mouth --------------------------------------------------------------------
+_Y_SEAM = -3.35                          # height of the lip seam
+_PHI_SEAM = np.pi / 2 + (_YC - _Y_SEAM) / _RY
+_X_CORNER = 2.35                         # mouth corners at x = +-_X_CORNER
+_GAP = 0.035                             # each lip's seam stands this far off the slit (cm)
+_GAP_PHI = _GAP / _RY
+_GAP_WINDOW = 5.0 * _GAP_PHI             # rows within this of the seam make room for the gap
+_Y_LIP_TOP = _Y_SEAM + 0.6               # most forward point of the upper lip
+_Y_LIP_BOTTOM = _Y_SEAM - 0.75           # most forward point of the lower lip
+_BAG_BACK = 4.0                          # base-space z of the back of the mouth bag
+_BAG_HEIGHT = 1.3                        # half-height of the opened mouth bag
+_BAG_DROP = 0.8                          # the bag sinks toward the throat
+
+
+def _ss(t):
+    """Cubic smoothstep on [0, 1], clamped: C1 blends with flat ends."""
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _profile(phi):
+    """Height, radius factor and neck blend of the base head at polar angle ``phi``."""
+    t = phi - np.pi / 2
+    upper = t < 0
+    y = np.where(upper, _YC + _RY * np.cos(phi), _YC - _RY * t)
+    rho = np.where(upper, np.sin(phi), 1.0 - (1.0 - _RHO_NECK) * _ss(t / _T_NECK))
+    neck = _ss((t - 0.5) / 0.9)
+    return y, rho, neck
+
+
+def _base_points(phi, theta):
+    """Points of the base head at polar angle ``phi`` and azimuth ``theta`` (0 = front)."""
+    y, rho, neck = _profile(phi)
+    # The neck is rounder than the skull and sits behind its centre.
+    az_front = _AZ_FRONT - 2.3 * neck
+    az_back = _AZ_BACK - 2.6 * neck
+    a = 0.5 * (az_front + az_back)
+    b = 0.5 * (az_front - az_back)
+    c = np.cos(theta)
+    x = rho * _AX * np.sin(theta)
+    z = _Z0 - 1.2 * neck + rho * (a * c + b * c * c)
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+
+
+_RHO_SEAM = float(_profile(np.array(_PHI_SEAM))[1])
+_THETA_CORNER = float(np.arcsin(_X_CORNER / (_RHO_SEAM * _AX)))
+
+
+def _gauss(x2, y, cy, sx, sy):
+    """Gaussian bump in ``(x, y)`` given ``x2 = x**2`` (keeps every term even in x)."""
+    return np.exp(-x2 / (sx * sx) - ((y - cy) / sy) ** 2)
+
+
+def _skewed(y, cy, s_above, s_below):
+    """A bump in y peaking at ``cy``, with separate widths above and below (C1 at the peak)."""
+    u = y - cy
+    return np.exp(-(u / np.where(u > 0, s_above, s_below)) ** 2)
+
+
+def _front_base_z(y):
+    """z of the base head on the front centre line at height ``y``."""
+    phi = np.where(y >= _YC, np.arccos(np.clip((y - _YC) / _RY, -1.0, 1.0)), np.pi / 2 + (_YC - y) / _RY)
+    return _base_points(phi, np.zeros_like(phi))[..., 2]
+
+
+def _face_ramp(z):
+    """How much of the face-plane shear a base point at depth ``z`` takes."""
+    return _ss((z + 2.0) / 8.0)
+
+
+# The face plane's centre-line profile (no nose, no lips): forehead, brow,
+# the flat between the cheeks, the lips' base, the chin and under the chin.
+_FRONT = PchipInterpolator(
+    [-9.8, -9.1, -8.5, -7.8, -6.7, -5.4, -4.3, -3.35, -2.6, -1.3, 0.5, 2.0, 3.5, 4.8, 6.0, 7.5, 9.0, 10.5],
+    [4.6, 7.3, 9.2, 10.15, 10.6, 10.2, 10.45, 10.6, 10.8, 10.85, 10.5, 10.2, 9.9, 10.0, 9.8, 9.5, 9.0, 8.2])
+# Half-width of the face plane by height: broad forehead, narrow chin.
+_FACE_WIDTH = PchipInterpolator([-9.8, -6.7, -3.35, 0.0, 3.5, 6.0, 10.5],
+                                [3.0, 3.3, 4.0, 4.8, 5.2, 5.5, 5.5])
+
+
+def _deform(p):
+    """Bend base-space points into the face: the face plane, then features.
+
+    Both stages are shears ``z += f(x, y) w(z)``; ``w`` ramps in from behind
+    the face so the back of the head is left alone, and ``1 + f w' > 0``
+    everywhere, so each stage maps space one-to-one.
+    """
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    x2 = x * x
+    # Stage 1: push the front of the base head out to the face-plane profile
+    # on the centre line (so that profile is met exactly), falling off
+    # sideways; nothing moves above the forehead or below the throat.
+    yc = np.clip(y, -9.8, 10.5)
+    zb = _front_base_z(yc)
+    lift = np.clip((_FRONT(yc) - zb) / _face_ramp(zb), 0.0, None)
+    lift = lift * (1.0 - _ss((y - 10.5) / 2.0)) * _ss((y + 10.6) / 0.8)
+    side = np.exp(-(x2 / _FACE_WIDTH(yc) ** 2) ** 2)
+    z = z + lift * side * _face_ramp(z)
+
+    # Stage 2: features. Only the eye sockets and the mouth corners are
+    # negative, and small enough for the ramp's slope (1.5 / 3.5).
+    xl = np.sqrt(x2)
+    lip_span = np.exp(-(xl / (0.85 * _X_CORNER)) ** 4)
+    upper_lip = 0.75 * lip_span * _skewed(y, _Y_LIP_TOP, 0.9, 0.33)
+    lower_lip = 0.7 * np.exp(-(xl / (0.78 * _X_CORNER)) ** 4) * _skewed(y, _Y_LIP_BOTTOM, 0.33, 0.75)
+    corners = -0.25 * _gauss((xl - _X_CORNER) ** 2, y, _Y_SEAM, 0.45, 0.45)
+    ridge = 1.4 * np.exp(-x2 / 0.75 ** 2) * _ss((4.3 - y) / 3.8) * (1.0 - _ss((0.2 - y) / 1.0))
+    tip = 1.1 * _gauss(x2, y, 0.4, 0.85, 0.8)
+    alae = 0.9 * (_gauss((x - 1.15) ** 2, y, -0.4, 0.6, 0.6) + _gauss((x + 1.15) ** 2, y, -0.4, 0.6, 0.6))
+    eyes = (-0.9 * (_gauss((x - 3.3) ** 2, y, 3.6, 1.6, 1.15) + _gauss((x + 3.3) ** 2, y, 3.6, 1.6, 1.15))
+            + 0.6 * (_gauss((x - 3.3) ** 2, y, 3.4, 1.0, 0.75) + _gauss((x + 3.3) ** 2, y, 3.4, 1.0, 0.75)))
+    brow = 0.55 * np.exp(-x2 / 3.8 ** 2 - ((y - 5.4) / 0.9) ** 2)
+    cheeks = 0.5 * (_gauss((x - 4.2) ** 2, y, 0.8, 1.5, 1.6) + _gauss((x + 4.2) ** 2, y, 0.8, 1.5, 1.6))
+    f = upper_lip + lower_lip + corners + ridge + tip + alae + eyes + brow + cheeks
+    z = z + f * _ss((z - 4.0) / 3.5)
+    return np.stack([x, y, z], axis=-1)
+
+
+# -- layout -------------------------------------------------------------------
+
+def _row_density(phi):
+    """Rings per radian of phi per unit resolution: denser over the face, densest at the lips."""
+    y = _profile(phi)[0]
+    return 10.0 * (1.0 + 1.2 * np.exp(-((y + 1.5) / 6.0) ** 2)
+                   + 1.4 * np.exp(-((y - _Y_SEAM) / 1.5) ** 2))
+
+
+def _column_density(theta):
+    """Columns per radian of azimuth per unit resolution: denser toward the front."""
+    return 8.0 * (1.0 + 1.2 * np.exp(-(theta / 0.8) ** 2) + 1.4 * np.exp(-(theta / 0.35) ** 2))
+
+
+_TABLE = 4097
+_PHI_TAB = np.linspace(0.0, _PHI_END, _TABLE)
+_THETA_TAB = np.linspace(0.0, np.pi, _TABLE)
+
+
+def _cumulative(x, g):
+    return np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(x))])
+
+
+_PSI_PHI = _cumulative(_PHI_TAB, _row_density(_PHI_TAB))
+_PSI_THETA = _cumulative(_THETA_TAB, _column_density(_THETA_TAB))
+_PSI_SEAM = float(np.interp(_PHI_SEAM, _PHI_TAB, _PSI_PHI))
+_PSI_CORNER = float(np.interp(_THETA_CORNER, _THETA_TAB, _PSI_THETA))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Integer sizes of the grid for one resolution."""
+
+    rings: int       # rings below the crown pole, the last one the neck opening
+    seam_ring: int   # 1-based ring of the mouth slit
+    half: int        # columns from the front to the back centre line (n = 2 * half)
+    k: int           # the mouth corners are columns +-k
+    bag: int         # rings of the mouth bag behind the seam
+
+    @property
+    def n_points(self) -> int:
+        n = 2 * self.half
+        return 1 + n * self.rings + (2 * self.k - 1) + self.bag * 4 * self.k
+
+
+def _layout_for(c: float) -> _Layout:
+    rings = max(12, int(round(c * _PSI_PHI[-1])))
+    seam = min(max(4, int(round(c * _PSI_SEAM))), rings - 6)
+    half = max(10, int(round(c * _PSI_THETA[-1])))
+    k = min(max(2, int(round(c * _PSI_CORNER))), half - 4)
+    bag = max(3, int(round(1.5 * k)))
+    return _Layout(rings, seam, half, k, bag)
+
+
+def _layout(target_points: int) -> _Layout:
+    # The point count grows with the resolution c; bisect on it (a few dozen
+    # scalar steps, independent of the mesh size).
+    lo, hi = 1e-3, 1e3
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        if _layout_for(mid).n_points < target_points:
+            lo = mid
+        else:
+            hi = mid
+    a, b = _layout_for(lo), _layout_for(hi)
+    return a if abs(a.n_points - target_points) <= abs(b.n_points - target_points) else b
+
+
+def _graded(psi_tab, x_tab, psi_pin, x_pin, n_before, n_total, x_end):
+    """Inverse-cumulative sampling with sample ``n_before`` pinned at ``x_pin``.
+
+    Returns ``n_total + 1`` values from 0 to ``x_end``; spacing follows the
+    density whose cumulative is ``psi_tab``.
+    """
+    i = np.arange(n_total + 1, dtype=np.float64)
+    psi = np.where(i <= n_before, psi_pin * i / n_before,
+                   psi_pin + (psi_tab[-1] - psi_pin) * (i - n_before) / (n_total - n_before))
+    x = np.interp(psi, psi_tab, x_tab)
+    x[n_before] = x_pin
+    x[-1] = x_end
+    return x
+
+
+# -- construction -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Face:
+    """The default face's arrays and the structure needed to name its parts."""
+
+    points: np.ndarray
+    counts: np.ndarray
+    indices: np.ndarray
+    mirror: np.ndarray        # point index of each point's mirror image
+    upper_seam: np.ndarray    # corner, upper lip's inner edge (+x to -x), corner
+    lower_seam: np.ndarray    # corner, lower lip's inner edge (+x to -x), corner
+    bag: np.ndarray           # point indices of the mouth bag behind the seam
+
+
+def _build(lay: _Layout) -> _Face:
+    M, rs, h, k, D = lay.rings, lay.seam_ring, lay.half, lay.k, lay.bag
+    n = 2 * h
+    phi = _graded(_PSI_PHI, _PHI_TAB, _PSI_SEAM, _PHI_SEAM, rs, M, _PHI_END)[1:]
+    th_half = _graded(_PSI_THETA, _THETA_TAB, _PSI_CORNER, _THETA_CORNER, k, h, np.pi)
+    theta = np.concatenate([th_half, -th_half[h - 1:0:-1]])
+
+    # Open the slit: the rows near the seam move apart by the gap, which
+    # tapers to nothing at the corners; the remap is monotone per column
+    # because the window is wider than 1.5 gaps.
+    lam = theta / _THETA_CORNER
+    gap = _GAP_PHI * np.clip(1.0 - lam * lam, 0.0, None)
+    d = phi[:, None] - _PHI_SEAM
+    shift = gap[None, :] * (1.0 - _ss(np.abs(d) / _GAP_WINDOW))
+    phi_grid = phi[:, None] + np.where(d <= 0, -shift, shift)
+    slit = np.arange(-(k - 1), k)                   # signed columns inside the slit
+    lower_phi = _PHI_SEAM + gap[slit % n]
+
+    pole = np.array([[0.0, _YC + _RY, _Z0]])
+    grid = _base_points(phi_grid, theta[None, :]).reshape(-1, 3)
+    lower = _base_points(lower_phi, theta[slit % n])
+
+    # Ids: pole, grid rings, lower copies of the slit, bag rings.
+    G = 1 + np.arange(M * n).reshape(M, n)
+    low_ids = 1 + M * n + np.arange(2 * k - 1)
+    r = rs - 1
+    upper_seam = np.concatenate([[G[r, k]], G[r, slit[::-1] % n], [G[r, -k % n]]])
+    lower_seam = np.concatenate([[G[r, k]], low_ids[::-1], [G[r, -k % n]]])
+    # The rim loop runs along the upper seam from the left corner, back along the lower.
+    ring0 = np.concatenate([upper_seam[:-1], lower_seam[:0:-1]])
+    L = 4 * k
+    loop_lam = np.concatenate([[1.0], lam[slit[::-1] % n], [-1.0], lam[slit % n]])
+    loop_side = np.concatenate([[0.0], np.ones(2 * k - 1), [0.0], -np.ones(2 * k - 1)])
+
+    # Mouth bag in base space: the rim loop swept back into the head, opening
+    # to an oval and closing again into a short slit that a strip of quads caps.
+    rim = np.concatenate([grid, lower])[ring0 - 1]
+    s = (np.arange(1, D + 1) / D)[:, None]
+    ell = np.sqrt(np.clip(1.0 - loop_lam * loop_lam, 0.0, None))[None, :]
+    h_end = 0.5 * 0.7 * _X_CORNER / k
+    height = _BAG_HEIGHT * np.sin(np.pi * s) + h_end * s
+    width = 1.0 + 0.15 * np.sin(np.pi * s) - 0.3 * s
+    bag = np.stack(np.broadcast_arrays(
+        rim[None, :, 0] * width,
+        rim[None, :, 1] + loop_side[None, :] * height * ell - _BAG_DROP * s * s,
+        (1.0 - s) * rim[None, :, 2] + s * _BAG_BACK), axis=-1).reshape(-1, 3)
+    bag_ids = 1 + M * n + (2 * k - 1) + np.arange(D * L).reshape(D, L)
+
+    points = _deform(np.concatenate([pole, grid, lower, bag]))
+
+    # Faces. Skin quads run (i, j) -> (i+1, j) -> (i+1, j+1) -> (i, j+1),
+    # which faces outward; the band under the slit starts from the lower copies.
+    nxt = np.roll(np.arange(n), -1)
+    fan = np.stack([np.zeros(n, dtype=np.int64), G[0], G[0, nxt]], axis=1)
+    top = G[:-1].copy()
+    top[r, slit % n] = low_ids
+    bot = G[1:]
+    skin = np.stack([top, bot, bot[:, nxt], top[:, nxt]], axis=-1).reshape(-1, 4)
+    R = np.vstack([ring0[None, :], bag_ids])
+    a1 = np.roll(np.arange(L), -1)
+    tube = np.stack([R[:-1], R[:-1, a1], R[1:, a1], R[1:]], axis=-1).reshape(-1, 4)
+    end = R[-1]
+    p = np.arange(1, 2 * k - 1)
+    cap = np.stack([end[p], end[p + 1], end[L - p - 1], end[L - p]], axis=1)
+    cap_tris = np.array([[end[0], end[1], end[L - 1]],
+                         [end[2 * k - 1], end[2 * k], end[2 * k + 1]]])
+    quads = np.concatenate([skin, tube, cap])
+    tris = np.concatenate([fan, cap_tris])
+    counts = np.concatenate([np.full(len(tris), 3), np.full(len(quads), 4)]).astype(np.int64)
+    indices = np.concatenate([tris.ravel(), quads.ravel()]).astype(np.int64)
+
+    # Mirror map from the structure: column j <-> -j, slit copy t <-> 2k-2-t,
+    # rim position a <-> (2k - a) mod 4k.
+    mirror = np.empty(len(points), dtype=np.int64)
+    mirror[0] = 0
+    mirror[G] = G[:, (n - np.arange(n)) % n]
+    mirror[low_ids] = low_ids[::-1]
+    mirror[bag_ids] = bag_ids[:, (2 * k - np.arange(L)) % L]
+    # Make the symmetry exact: each pair takes the lower-indexed point's
+    # position, mirrored; points on the plane get x = 0.
+    take = mirror < np.arange(len(points))
+    points[take] = points[mirror[take]] * np.array([-1.0, 1.0, 1.0])
+    points[mirror == np.arange(len(points)), 0] = 0.0
+    return _Face(points, counts, indices, mirror, upper_seam, lower_seam, bag_ids.ravel())
+
+
+# -- public API -----------------------------------------------------------------
+
+def default_face(target_points: int = 5000) -> PolyMesh:
+    """Build the built-in stylised head with lips and a mouth bag.
+
+    Parameters
+    ----------
+    target_points : int, default 5000
+        About how many points to produce (the result is within a few per
+        cent); from about 1,000 to 400,000.
+
+    Returns
+    -------
+    PolyMesh
+        A quad-dominant head in cm (+y up, looking down +z, +x its left),
+        mirror symmetric about ``x = 0``, one component whose only boundary
+        is the neck opening. The lips are separate sheets meeting at the
+        mouth corners; their inner edges (the lip seam) lead into a closed
+        mouth bag. The same call always returns the same arrays.
+
+    Raises
+    ------
+    ValueError
+        If ``target_points`` is below 500.
+
+    Examples
+    --------
+    >>> m = default_face(2000)
+    >>> m.n_components, len(m.boundary_loops)
+    (1, 1)
+    """
+    if target_points < 500:
+        raise ValueError(f"target_points must be at least 500, got {target_points}")
+    f = _build(_layout(int(target_points)))
+    return PolyMesh(f.points, f.counts, f.indices)
+
+
+def _landmark_params():
+    """Base-space (phi, theta) of the landmarks fixed by the construction."""
+    t_top = (_YC - _Y_LIP_TOP) / _RY
+    t_bot = (_YC - _Y_LIP_BOTTOM) / _RY
+    return {
+        "mouth_corner_l": (_PHI_SEAM, _THETA_CORNER),
+        "mouth_corner_r": (_PHI_SEAM, -_THETA_CORNER),
+        "upper_lip_center": (_PHI_SEAM - _GAP_PHI, 0.0),
+        "lower_lip_center": (_PHI_SEAM + _GAP_PHI, 0.0),
+        "upper_lip_top": (np.pi / 2 + t_top, 0.0),
+        "lower_lip_bottom": (np.pi / 2 + t_bot, 0.0),
+    }
+
+
+def default_landmarks(mesh: PolyMesh | None = None) -> dict[str, list[float]]:
+    """Landmarks of the default face, as positions of its vertices.
+
+    Parameters
+    ----------
+    mesh : PolyMesh, optional
+        A mesh made by :func:`default_face` at any resolution (possibly
+        moved point by point, as long as it stays close to the rest shape).
+        Default: ``default_face()``.
+
+    Returns
+    -------
+    dict of str to list of float
+        ``mouth_corner_l``, ``mouth_corner_r``, ``upper_lip_center``,
+        ``lower_lip_center`` (vertices on the inner lip seam),
+        ``upper_lip_top``, ``lower_lip_bottom`` (the lips' most forward
+        points on the centre line), ``chin`` and ``nose_tip`` (the most
+        forward centre-line points of the chin and of the whole face), in
+        the landmarks-JSON layout.
+
+    Examples
+    --------
+    >>> lm = default_landmarks()
+    >>> lm["mouth_corner_l"][0] > 0 > lm["mouth_corner_r"][0]
+    True
+    """
+    if mesh is None:
+        mesh = default_face()
+    pts = mesh.points
+    params = _landmark_params()
+    names = list(params)
+    phi = np.array([params[k][0] for k in names])
+    theta = np.array([params[k][1] for k in names])
+    exact = _deform(_base_points(phi, theta))
+    centre = np.flatnonzero(np.abs(pts[:, 0]) <= 1e-9 * max(1.0, mesh.bounding_box_diagonal()))
+    out: dict[str, list[float]] = {}
+    for name, q in zip(names, exact):
+        # Seam landmarks are vertices by construction; the lip extremes are
+        # the centre-line vertices nearest the analytic points.
+        pool = np.arange(len(pts)) if name.startswith("mouth") else centre
+        i = pool[np.argmin(np.linalg.norm(pts[pool] - q, axis=1))]
+        out[name] = pts[i].tolist()
+    front = centre[pts[centre, 1] > _Y_SEAM]
+    out["nose_tip"] = pts[front[np.argmax(pts[front, 2])]].tolist()
+    chin = centre[(pts[centre, 1] < _Y_SEAM - 2.3) & (pts[centre, 1] > _Y_SEAM - 5.0)
+                  & (pts[centre, 2] > 6.0)]
+    out["chin"] = pts[chin[np.argmax(pts[chin, 2])]].tolist()
+    return out
