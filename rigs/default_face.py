@@ -52,7 +52,7 @@ _GAP_PHI = _GAP / _RY
 _GAP_WINDOW = 5.0 * _GAP_PHI             # rows within this of the seam make room for the gap
 _Y_LIP_TOP = _Y_SEAM + 0.6               # most forward point of the upper lip
 _Y_LIP_BOTTOM = _Y_SEAM - 0.75           # most forward point of the lower lip
-_BAG_BACK = 4.0                          # base-space z of the back of the mouth bag
+_BAG_BACK = 2.2                          # base-space z of the back of the mouth bag
 _BAG_HEIGHT = 1.3                        # half-height of the opened mouth bag
 _BAG_DROP = 0.8                          # the bag sinks toward the throat
 
