@@ -32,16 +32,17 @@ from facerig.mesh import PolyMesh
 # The generatrix is parametrised by a polar angle phi: an ellipse arc from the
 # crown (phi = 0) to the widest ring (phi = pi/2), then a straight descent in y
 # while the radius eases into the neck.
-_YC = 3.0            # height of the widest ring
-_RY = 10.0           # crown at _YC + _RY
+_YC = 4.0            # height of the widest ring (the temples)
+_RY = 9.0            # crown at _YC + _RY
 _AX = 7.5            # half-width of the skull
 _AZ_FRONT = 9.5      # front semi-axis of the skull
 _AZ_BACK = 10.0      # back semi-axis (the occiput sticks out further)
 _Z0 = -0.3           # the skull's centre along z
-_T_NECK = 1.35       # phi - pi/2 where the neck radius is reached
-_T_END = 1.9         # phi - pi/2 at the neck opening: y = 3 - 19 = -16
+_SQUARE = 0.85       # exponent < 1 on the skull's sine squares the dome off
+_Y_NECK = -10.5      # the neck radius is reached here
+_Y_END = -15.0       # the neck opening
 _RHO_NECK = 0.7      # neck radius as a fraction of the skull's
-_PHI_END = np.pi / 2 + _T_END
+_PHI_END = np.pi / 2 + (_YC - _Y_END) / _RY
 
 # -- mouth --------------------------------------------------------------------
 _Y_SEAM = -3.35                          # height of the lip seam
@@ -65,11 +66,11 @@ def _ss(t):
 
 def _profile(phi):
     """Height, radius factor and neck blend of the base head at polar angle ``phi``."""
-    t = phi - np.pi / 2
-    upper = t < 0
-    y = np.where(upper, _YC + _RY * np.cos(phi), _YC - _RY * t)
-    rho = np.where(upper, np.sin(phi), 1.0 - (1.0 - _RHO_NECK) * _ss(t / _T_NECK))
-    neck = _ss((t - 0.5) / 0.9)
+    upper = phi < np.pi / 2
+    y = np.where(upper, _YC + _RY * np.cos(phi), _YC - _RY * (phi - np.pi / 2))
+    dome = np.sin(np.minimum(phi, np.pi / 2)) ** _SQUARE
+    rho = np.where(upper, dome, 1.0 - (1.0 - _RHO_NECK) * _ss((_YC - y) / (_YC - _Y_NECK)))
+    neck = _ss((-2.0 - y) / 9.0)
     return y, rho, neck
 
 
@@ -116,10 +117,10 @@ def _face_ramp(z):
 # The face plane's centre-line profile (no nose, no lips): forehead, brow,
 # the flat between the cheeks, the lips' base, the chin and under the chin.
 _FRONT = PchipInterpolator(
-    [-9.8, -9.1, -8.5, -7.8, -6.7, -5.4, -4.3, -3.35, -2.6, -1.3, 0.5, 2.0, 3.5, 4.8, 6.0, 7.5, 9.0, 10.5],
-    [4.6, 7.3, 9.2, 10.15, 10.6, 10.2, 10.45, 10.6, 10.8, 10.85, 10.5, 10.2, 9.9, 10.0, 9.8, 9.5, 9.0, 8.2])
+    [-10.3, -9.8, -9.1, -8.5, -7.8, -6.7, -5.4, -4.3, -3.35, -2.6, -1.3, 0.5, 2.0, 3.5, 4.8, 6.0, 7.5, 9.0, 10.5],
+    [3.9, 4.9, 7.3, 9.2, 10.15, 10.6, 10.2, 10.45, 10.6, 10.8, 10.85, 10.5, 10.2, 9.9, 10.1, 9.9, 9.6, 8.8, 7.4])
 # Half-width of the face plane by height: broad forehead, narrow chin.
-_FACE_WIDTH = PchipInterpolator([-9.8, -6.7, -3.35, 0.0, 3.5, 6.0, 10.5],
+_FACE_WIDTH = PchipInterpolator([-10.3, -6.7, -3.35, 0.0, 3.5, 6.0, 10.5],
                                 [3.0, 3.3, 4.0, 4.8, 5.2, 5.5, 5.5])
 
 
@@ -135,11 +136,11 @@ def _deform(p):
     # Stage 1: push the front of the base head out to the face-plane profile
     # on the centre line (so that profile is met exactly), falling off
     # sideways; nothing moves above the forehead or below the throat.
-    yc = np.clip(y, -9.8, 10.5)
+    yc = np.clip(y, -10.3, 10.5)
     zb = _front_base_z(yc)
     lift = np.clip((_FRONT(yc) - zb) / _face_ramp(zb), 0.0, None)
-    lift = lift * (1.0 - _ss((y - 10.5) / 2.0)) * _ss((y + 10.6) / 0.8)
-    side = np.exp(-(x2 / _FACE_WIDTH(yc) ** 2) ** 2)
+    lift = lift * (1.0 - _ss((y - 9.5) / 3.0)) * _ss((y + 11.0) / 1.2)
+    side = np.exp(-(x2 / _FACE_WIDTH(yc) ** 2) ** 1.5)
     z = z + lift * side * _face_ramp(z)
 
     # Stage 2: features. Only the eye sockets and the mouth corners are
@@ -150,15 +151,20 @@ def _deform(p):
     lower_lip = 0.7 * np.exp(-(xl / (0.78 * _X_CORNER)) ** 4) * _skewed(y, _Y_LIP_BOTTOM, 0.33, 0.75)
     corners = -0.25 * _gauss((xl - _X_CORNER) ** 2, y, _Y_SEAM, 0.45, 0.45)
     ridge = 1.4 * np.exp(-x2 / 0.75 ** 2) * _ss((4.3 - y) / 3.8) * (1.0 - _ss((0.2 - y) / 1.0))
-    tip = 1.1 * _gauss(x2, y, 0.4, 0.85, 0.8)
+    tip = 1.1 * _gauss(x2, y, 0.35, 1.0, 0.9)
     alae = 0.9 * (_gauss((x - 1.15) ** 2, y, -0.4, 0.6, 0.6) + _gauss((x + 1.15) ** 2, y, -0.4, 0.6, 0.6))
-    eyes = (-0.9 * (_gauss((x - 3.3) ** 2, y, 3.6, 1.6, 1.15) + _gauss((x + 3.3) ** 2, y, 3.6, 1.6, 1.15))
-            + 0.6 * (_gauss((x - 3.3) ** 2, y, 3.4, 1.0, 0.75) + _gauss((x + 3.3) ** 2, y, 3.4, 1.0, 0.75)))
+    eyes = (-0.85 * (_gauss((x - 3.2) ** 2, y, 3.7, 1.4, 1.05) + _gauss((x + 3.2) ** 2, y, 3.7, 1.4, 1.05))
+            + 0.7 * (_gauss((x - 3.2) ** 2, y, 3.55, 0.85, 0.6) + _gauss((x + 3.2) ** 2, y, 3.55, 0.85, 0.6)))
     brow = 0.55 * np.exp(-x2 / 3.8 ** 2 - ((y - 5.4) / 0.9) ** 2)
     cheeks = 0.5 * (_gauss((x - 4.2) ** 2, y, 0.8, 1.5, 1.6) + _gauss((x + 4.2) ** 2, y, 0.8, 1.5, 1.6))
     f = upper_lip + lower_lip + corners + ridge + tip + alae + eyes + brow + cheeks
     z = z + f * _ss((z - 4.0) / 3.5)
-    return np.stack([x, y, z], axis=-1)
+
+    # Ears: scaling x by a positive factor that depends on (y, z) only is
+    # one-to-one too; a rim with a shallow bowl (the concha) in it.
+    ear = (0.2 * np.exp(-((y - 1.8) / 2.7) ** 4 - ((z + 1.2) / 1.1) ** 2)
+           - 0.06 * np.exp(-((y - 1.4) / 1.1) ** 2 - ((z + 0.9) / 0.55) ** 2))
+    return np.stack([x * (1.0 + ear), y, z], axis=-1)
 
 
 # -- layout -------------------------------------------------------------------
