@@ -1,0 +1,622 @@
+"""The Profile Mover: a posed curvenet carried to the surface (de Goes et al. 2022, §3–4).
+
+Frames come from the net itself. Every curve sample gets a tangent ``t``
+(finite differences of the posed samples), a length ``l``, a normal ``n`` and
+a width ``w``:
+
+- at an intersection (a point on three or more curve segments) the emanating
+  branches are sorted counter-clockwise about the rest *surface* normal, once,
+  at bind time; each corner between consecutive branches has the normal
+  ``m = (t_i × t_{i+1}) / |…|`` (a corner of nearly 180°, a T-junction, takes
+  the average of its neighbours); a branch gets the mean of its two corner
+  normals and the mean of its two widths
+  ``w± = l_i + |c|(l_{i±1} − l_i)``, ``c`` the corner's cross product;
+- between two intersections the branch normal is parallel-transported along
+  the samples and the torsion left at the far end,
+  ``θ = atan2((Ωn₁)·(n_k × t_k), (Ωn₁)·n_k)``, is spread by rest arc length;
+  the width is interpolated linearly; a span with one intersection is
+  transported from it without correction;
+- a curve with no intersection uses the smallest rotation ``t̆ → t`` times
+  ``l / l̆`` (no roll about the curve can be read off a lone curve).
+
+With ``B = [t, n×t, n]`` and ``S = diag(l, w, √(lw))`` each sample's
+deformation gradient is ``F = (B S)(B̆ S̆)⁻¹``. Then, with the binding's one
+factorization of ``L + κBᵀB``:
+
+1. ``F − I`` (9 numbers a sample) is interpolated over the mesh;
+2. averaged per face to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
+3. positions minimise ``Σ_f (x_f − y_f)ᵀ L_f (x_f − y_f) + κ‖Bx − p‖²`` with
+   ``p_i = q_i − F_i(q̆_i − p̆_i)``, the sample's rest offset from its
+   closest surface point carried along.
+
+Both solves are written for the displacement from rest (``F − I``,
+``x − X̆``): the same system, but the rest pose gives a zero right-hand side
+and so returns the rest mesh to round-off, and held (unreached) components
+take displacement 0. This is the single-sided form: a curve is a soft handle,
+not a hinge (the paper's cut-cell form is a later step).
+
+Example
+-------
+>>> import numpy as np
+>>> from facerig.mesh import PolyMesh
+>>> from facerig.curvenet import Curvenet
+>>> xs, ys = np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9))
+>>> P = np.stack([xs.ravel(), ys.ravel(), 0 * xs.ravel()], 1)
+>>> quads = [[j * 9 + i, j * 9 + i + 1, j * 9 + i + 10, j * 9 + i + 9] for j in range(8) for i in range(8)]
+>>> m = PolyMesh(P, [4] * 64, np.ravel(quads))
+>>> net = Curvenet(m)
+>>> ids = net.add_points(positions=[[-0.5, 0, 0], [0, 0, 0], [0.5, 0, 0], [0, 0.5, 0]])
+>>> _ = net.add_curve(ids[:3]); _ = net.add_curve([ids[1], ids[3]])
+>>> mover = ProfileMover(m, net)
+>>> bool(np.abs(mover.deform(net.rest_positions) - m.points).max() < 1e-12)
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from facerig.binding import Binding
+from facerig.curvenet import Curvenet
+from facerig.errors import CurvenetError, FormatError
+from facerig.graph import Node, Port, register_node
+from facerig.laplacian import face_stiffness
+from facerig.mesh import PolyMesh
+from facerig.raster import curve_splines
+
+#: A corner between consecutive branches wider than this is treated as flat
+#: (a T-junction): its cross product is too short, or points into the surface.
+FLAT_CORNER = np.deg2rad(170.0)
+
+
+# ---------------------------------------------------------------------------
+# small vectorised helpers
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and norms of (…, 3) vectors (zero vectors give NaN)."""
+    n = np.linalg.norm(v, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n[..., None], n
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) smallest rotations taking unit vectors ``a`` to unit vectors ``b``."""
+    v = np.cross(a, b)
+    c = np.einsum("kd,kd->k", a, b)
+    K = _skew(v)
+    flip = c < -1.0 + 1e-12
+    with np.errstate(invalid="ignore", divide="ignore"):
+        R = np.eye(3) + K + (K @ K) / (1.0 + c)[:, None, None]
+    if flip.any():
+        # Opposite vectors: a half turn about any axis perpendicular to a.
+        af = a[flip]
+        e = np.eye(3)[np.argmin(np.abs(af), axis=1)]
+        ax, _ = _unit(np.cross(af, e))
+        R[flip] = 2.0 * ax[:, :, None] * ax[:, None, :] - np.eye(3)
+    return R
+
+
+# ---------------------------------------------------------------------------
+# frames from the net
+
+
+class _NetFrames:
+    """Index arrays and operators that turn control points into per-sample frames.
+
+    Everything combinatorial (which samples lie between which intersections,
+    the counter-clockwise order of branches, flat corners) is fixed here at
+    bind time; :meth:`evaluate` is then a handful of vectorised array
+    operations for any pose.
+    """
+
+    def __init__(self, net: Curvenet, binding: Binding):
+        raster = binding.raster
+        mesh = binding.mesh
+        X = net.rest_positions
+        M = raster.n_samples
+        self.M = M
+        samples = raster.samples
+        scale = mesh.mean_edge_length()
+        splines = curve_splines(net)
+        kinds = net.point_kinds()
+
+        # Sample tangents by finite differences along each curve: central
+        # inside, one-sided at open ends, wrapped on closed curves.
+        rows, cols, vals = [], [], []
+        arc_of = np.zeros(M)          # rest arc length from the curve's start
+        curve_arc = []                # (params, arcs) per curve for interpolation
+        for k, (c, sl) in enumerate(zip(net.curves, raster.slices)):
+            idx = np.arange(sl.start, sl.stop)
+            m = len(idx)
+            if c.closed:
+                nxt, prv, h = np.roll(idx, -1), np.roll(idx, 1), np.full(m, 0.5)
+            else:
+                nxt = np.concatenate([idx[1:], idx[-1:]])
+                prv = np.concatenate([idx[:1], idx[:-1]])
+                h = np.where((idx == idx[0]) | (idx == idx[-1]), 1.0, 0.5)
+            rows += [idx, idx]
+            cols += [nxt, prv]
+            vals += [h, -h]
+            chord = np.linalg.norm(np.diff(samples[idx], axis=0), axis=1)
+            arc = np.concatenate([[0.0], np.cumsum(chord)])
+            arc_of[idx] = arc
+            par = raster.param[idx]
+            if c.closed:
+                total = arc[-1] + np.linalg.norm(samples[idx[0]] - samples[idx[-1]])
+                par, arc = np.append(par, splines[k].n_segments), np.append(arc, total)
+            curve_arc.append((par, arc))
+        D = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(M, M))
+        self.T_op = (D @ raster.S).tocsr()
+        d = self.T_op @ X
+        length = np.linalg.norm(d, axis=1)
+        short = length <= 1e-9 * scale
+        if short.any():
+            k = int(raster.curve[np.flatnonzero(short)[0]])
+            raise CurvenetError(
+                f"curve '{net.curves[k].name}': its rest samples collapse (consecutive samples "
+                "at the same place); move its control points apart")
+
+        # Branches: every curve leaving an intersection, as a stencil row
+        # (a point one sample spacing along the curve) minus the intersection.
+        br_point, br_curve, br_param, br_dir = [], [], [], []
+        br_rows = []
+        for k, (c, spline, sl) in enumerate(zip(net.curves, splines, raster.slices)):
+            n_pts = len(c.points)
+            count = sl.stop - sl.start
+            par, arc = curve_arc[k]
+            spacing = arc[-1] / (count if c.closed else count - 1)
+            for j, p in enumerate(c.points):
+                if kinds[p] != "intersection":
+                    continue
+                for direction in (+1, -1):
+                    if not c.closed and not 0 <= j + direction <= n_pts - 1:
+                        continue
+                    seg = j if direction > 0 else (j - 1) % spline.n_segments
+                    seg_len = np.interp(seg + 1.0, par, arc) - np.interp(float(seg), par, arc)
+                    delta = min(0.5, spacing / seg_len)
+                    s = (j + direction * delta) % spline.n_segments if c.closed else j + direction * delta
+                    sidx, sw = spline.stencil(np.array([s]))
+                    row = np.zeros(net.n_points)
+                    np.add.at(row, np.asarray(c.points)[sidx[0]], sw[0])
+                    row[p] -= 1.0
+                    br_rows.append(row)
+                    br_point.append(p)
+                    br_curve.append(k)
+                    br_param.append(j)
+                    br_dir.append(direction)
+        nb = len(br_rows)
+        self.nb = nb
+        br_point = np.asarray(br_point, dtype=np.int64)
+        br_curve = np.asarray(br_curve, dtype=np.int64)
+        self.Br = sp.csr_matrix(np.array(br_rows).reshape(nb, net.n_points))
+
+        # Counter-clockwise order of the branches about each intersection's rest surface normal.
+        self.next = np.arange(nb)
+        self.prev = np.arange(nb)
+        flat = np.zeros(nb, dtype=bool)           # corner (i, next[i]) is flat
+        if nb:
+            _, vids, bw = net.bindings()
+            normals = np.einsum("pk,pkd->pd", bw, mesh.vertex_normals()[vids])
+            v = self.Br @ X
+            for p in np.unique(br_point):
+                ids = np.flatnonzero(br_point == p)
+                names = sorted({net.curves[int(k)].name for k in br_curve[ids]})
+                N, _ = _unit(normals[p])
+                if not np.isfinite(N).all():
+                    raise CurvenetError(f"intersection point {p} (curves {', '.join(names)}) "
+                                        "has no surface normal")
+                e1, _ = _unit(np.cross(N, np.eye(3)[np.argmin(np.abs(N))]))
+                e2 = np.cross(N, e1)
+                vp = v[ids] - np.outer(v[ids] @ N, N)
+                if (np.linalg.norm(vp, axis=1) <= 1e-6 * np.linalg.norm(v[ids], axis=1)).any():
+                    bad = net.curves[int(br_curve[ids][np.argmin(np.linalg.norm(vp, axis=1))])].name
+                    raise CurvenetError(f"curve '{bad}' leaves intersection point {p} along the "
+                                        "surface normal; its direction on the surface is undefined")
+                ang = np.arctan2(vp @ e2, vp @ e1)
+                order = np.argsort(ang)
+                ids, ang = ids[order], ang[order]
+                gap = (np.roll(ang, -1) - ang) % (2 * np.pi)
+                if (gap < 1e-6).any():
+                    i = int(np.argmin(gap))
+                    a, b = (net.curves[int(br_curve[x])].name for x in (ids[i], ids[(i + 1) % len(ids)]))
+                    raise CurvenetError(f"curves '{a}' and '{b}' leave intersection point {p} in the "
+                                        "same direction; their corner has no normal")
+                self.next[ids] = np.roll(ids, -1)
+                self.prev[ids] = np.roll(ids, 1)
+                flat[ids] = gap > FLAT_CORNER
+        # A flat corner takes the mean of its neighbouring corners' normals.
+        self.flat = np.flatnonzero(flat)
+        left, right = self.prev[self.flat], self.next[self.flat]
+        self.flat_pair = np.stack([left, right], axis=1)
+        both = flat[left] & flat[right]
+        if both.any():
+            p = int(br_point[self.flat[both][0]])
+            raise CurvenetError(f"intersection point {p}: two neighbouring corners are flat; "
+                                "its curves meet along one line and give it no normal")
+        self.flat_use = np.stack([~flat[left], ~flat[right]], axis=1).astype(float)
+
+        # Spans: runs of samples transported from one intersection branch
+        # (and, if there is one, corrected to the next).
+        pos_order, pos_start_br, pos_span, span_start_br, span_end_br = [], [], [], [], []
+        frac = []
+        iso = []
+        br_key = {(int(k), int(j), int(dr)): i for i, (k, j, dr) in
+                  enumerate(zip(br_curve, br_param, br_dir))}
+        span_count = 0
+        # Spans include both ends, so a sample at an intersection belongs to
+        # the spans on either side and takes the mean of their frames: the
+        # result must not depend on the direction a curve is traversed.
+        eps = 1e-9
+        for k, (c, spline, sl) in enumerate(zip(net.curves, splines, raster.slices)):
+            idx = np.arange(sl.start, sl.stop)
+            s = raster.param[idx]
+            par, arc = curve_arc[k]
+            cuts = [j for j, p in enumerate(c.points) if kinds[p] == "intersection"]
+            if not cuts:
+                iso.append(idx)
+                continue
+            nseg = spline.n_segments
+            spans = []       # (sample indices in transport order, start branch, end branch, fractions)
+            if c.closed:
+                for a, b in zip(cuts, cuts[1:] + [cuts[0] + nseg]):
+                    su = np.where(s >= a - eps, s, s + nseg)
+                    sel = (su >= a - eps) & (su <= b + eps)
+                    o = np.argsort(su[sel], kind="stable")
+                    pick, su_sel = idx[sel][o], su[sel][o]
+                    arc_u = lambda t: np.interp(t % nseg, par, arc) + (t >= nseg) * arc[-1]  # noqa: E731
+                    f = (arc_u(su_sel) - arc_u(np.float64(a))) / (arc_u(np.float64(b)) - arc_u(np.float64(a)))
+                    spans.append((pick, br_key[(k, a, +1)], br_key[(k, b % nseg, -1)], f))
+            else:
+                last = len(c.points) - 1
+                if cuts[0] > 0:
+                    sel = s <= cuts[0] + eps
+                    spans.append((idx[sel][::-1], br_key[(k, cuts[0], -1)], -1, np.zeros(sel.sum())))
+                for a, b in zip(cuts[:-1], cuts[1:]):
+                    sel = (s >= a - eps) & (s <= b + eps)
+                    f = (np.interp(s[sel], par, arc) - np.interp(a, par, arc)) / (
+                        np.interp(b, par, arc) - np.interp(a, par, arc))
+                    spans.append((idx[sel], br_key[(k, a, +1)], br_key[(k, b, -1)], f))
+                if cuts[-1] < last:
+                    sel = s >= cuts[-1] - eps
+                    spans.append((idx[sel], br_key[(k, cuts[-1], +1)], -1, np.zeros(sel.sum())))
+            for pick, sb, eb, f in spans:
+                if len(pick) == 0:
+                    continue
+                pos_order.append(pick)
+                pos_span.append(np.full(len(pick), span_count))
+                pos_start_br.append(sb)
+                span_start_br.append(sb)
+                span_end_br.append(eb)
+                frac.append(f)
+                span_count += 1
+        self.iso = np.concatenate(iso) if iso else np.zeros(0, dtype=np.int64)
+        order = np.concatenate(pos_order) if pos_order else np.zeros(0, dtype=np.int64)
+        span = np.concatenate(pos_span) if pos_span else np.zeros(0, dtype=np.int64)
+        self.order = order
+        self.span = span
+        self.frac = np.clip(np.concatenate(frac), 0.0, 1.0) if frac else np.zeros(0)
+        share = np.bincount(order, minlength=M)
+        self.gather = sp.csr_matrix((1.0 / share[order], (order, np.arange(len(order)))),
+                                    shape=(M, len(order)))
+        self.framed = np.flatnonzero(share)
+        self.span_start = np.asarray(span_start_br, dtype=np.int64)
+        self.span_end = np.asarray(span_end_br, dtype=np.int64)
+        self.has_end = np.flatnonzero(self.span_end >= 0)
+        K = len(order)
+        first = np.ones(K, dtype=bool)
+        first[1:] = span[1:] != span[:-1]
+        self.first = first
+        # The tangent each transport step starts from: the previous sample's,
+        # or the span's start branch (backward branches point against the curve).
+        start_sign = np.where(np.asarray(br_dir)[self.span_start] > 0, 1.0, -1.0) if K else np.zeros(0)
+        self.prev_src = np.where(first, 0, np.concatenate([[0], order[:-1]]))
+        self.first_pos = np.flatnonzero(first)
+        self.first_sign = start_sign[span[self.first_pos]] if K else np.zeros(0)
+        last_pos = np.concatenate([self.first_pos[1:] - 1, [K - 1]]) if K else np.zeros(0, dtype=np.int64)
+        self.last_pos = last_pos[self.has_end]
+        # Segmented Hillis–Steele scan: the composition of K transport
+        # rotations in log₂(longest span) batched matrix products.
+        seg_begin = np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K else np.zeros(0, dtype=np.int64)
+        self.scan = []
+        step = 1
+        longest = int(np.max(np.bincount(span))) if K else 0
+        while step < longest:
+            k = np.flatnonzero(np.arange(K) - step >= seg_begin)
+            self.scan.append((k, k - step))
+            step *= 2
+        rest_n = self.evaluate(X)[2][self.framed]
+        bad = ~np.isfinite(rest_n).all(axis=1)
+        if bad.any():
+            k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
+            raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
+
+    def evaluate(self, C: np.ndarray):
+        """Per-sample tangent, length, normal, width for control points ``C`` (P, 3).
+
+        Normals and widths are NaN on isolated curves.
+        """
+        t, length = _unit(self.T_op @ C)
+        n = np.full_like(t, np.nan)
+        w = np.full(self.M, np.nan)
+        if self.nb == 0:
+            return t, length, n, w
+        bt, bl = _unit(self.Br @ C)
+        nxt, prv = self.next, self.prev
+        cr = np.cross(bt, bt[nxt])                       # corner (i, next[i])
+        m, cn = _unit(cr)
+        if len(self.flat):
+            pair = m[self.flat_pair]                     # (flat, 2, 3): corners prev[i]→i and next[i]→…
+            m[self.flat], _ = _unit(np.einsum("fk,fkd->fd", self.flat_use, pair))
+        u = m + m[prv]
+        u -= np.einsum("bd,bd->b", u, bt)[:, None] * bt
+        bn, _ = _unit(u)
+        bw = bl + 0.5 * (cn * (bl[nxt] - bl) + cn[prv] * (bl[prv] - bl))
+
+        order = self.order
+        tk = t[order]
+        prev_t = t[self.prev_src]
+        prev_t[self.first_pos] = self.first_sign[:, None] * bt[self.span_start]
+        P = _min_rotation(prev_t, tk)
+        for k, j in self.scan:
+            P[k] = P[k] @ P[j]
+        uk = np.einsum("kij,kj->ki", P, bn[self.span_start][self.span])
+        theta = np.zeros(len(self.span_start))
+        if len(self.has_end):
+            te = -bt[self.span_end[self.has_end]]
+            ue = np.einsum("kij,kj->ki", _min_rotation(tk[self.last_pos], te), uk[self.last_pos])
+            nb = bn[self.span_end[self.has_end]]
+            theta[self.has_end] = np.arctan2(np.einsum("kd,kd->k", ue, np.cross(nb, te)),
+                                             np.einsum("kd,kd->k", ue, nb))
+        phi = theta[self.span] * self.frac
+        nk = np.cos(phi)[:, None] * uk + np.sin(phi)[:, None] * np.cross(tk, uk)
+        wa = bw[self.span_start][self.span]
+        wb = np.where(self.span_end >= 0, bw[self.span_end], 0.0)[self.span]
+        wk = np.where(self.span_end[self.span] >= 0, wa + self.frac * (wb - wa), wa)
+        f = self.framed
+        nf = (self.gather @ nk)[f]
+        nf -= np.einsum("kd,kd->k", nf, t[f])[:, None] * t[f]
+        n[f], _ = _unit(nf)
+        w[f] = (self.gather @ wk)[f]
+        return t, length, n, w
+
+
+# ---------------------------------------------------------------------------
+# the deformer
+
+
+class ProfileMover:
+    """Carry a posed curvenet to its surface (single-sided Profile Mover).
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The rest mesh.
+    curvenet : Curvenet
+        A net on ``mesh``.
+    kappa : float, optional
+        Sample constraint stiffness (``100 × mean edge`` by default); ignored
+        when ``binding`` is given, unless it contradicts it.
+    density : float
+        Rasterization density; as for ``kappa``.
+    binding : Binding, optional
+        A binding of ``curvenet`` to ``mesh`` to reuse (e.g. the
+        parametrization's), so the matrix is factorized once for both.
+
+    Attributes
+    ----------
+    binding : Binding
+    unreached : list of int
+        Mesh components no sample reaches; they stay at rest.
+
+    Raises
+    ------
+    CurvenetError
+        Degenerate nets, naming the curve or point: zero-length segments,
+        collapsing samples, branches leaving an intersection in one direction
+        or along the surface normal, a binding of another net.
+
+    Examples
+    --------
+    See the module docstring.
+    """
+
+    def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
+                 density: float = 5.0, binding: Binding | None = None):
+        if binding is None:
+            binding = Binding(mesh, curvenet, kappa=kappa, density=density)
+        else:
+            if not binding.matches(curvenet):
+                raise CurvenetError("the binding was built for another curvenet (or an earlier "
+                                    "version of this one); bind again")
+            if binding.mesh.n_points != mesh.n_points:
+                raise CurvenetError("the binding belongs to a mesh with a different number of points")
+            if kappa is not None and not np.isclose(kappa, binding.kappa, rtol=1e-12, atol=0):
+                raise CurvenetError(f"kappa={kappa} contradicts the binding's kappa={binding.kappa}")
+        self.mesh = mesh
+        self.curvenet = curvenet
+        self.binding = binding
+        self.kappa = binding.kappa
+        self.density = binding.density
+        self.unreached = list(binding.unreached)
+        self.rest_points = np.array(mesh.points)
+        self.rest_controls = curvenet.rest_positions
+        self._frames = _NetFrames(curvenet, binding)
+        t, length, n, w = self._frames.evaluate(self.rest_controls)
+        self._rest_t, self._rest_l, self._rest_w = t, length, w
+        self._rest_frame = np.stack([t, np.cross(n, t), n], axis=-1)
+        self._rest_samples = binding.raster.samples
+        # Each sample's rest offset from its closest surface point.
+        self._offset = self._rest_samples - binding.B @ self.rest_points
+        self._Bt = sp.csr_matrix(binding.B.T)
+        self._face_mean, self._face_rhs = self._face_operators()
+        # The position solve's matrix must be the binding's L + κBᵀB: check
+        # that the per-face blocks sum to the binding's Laplacian.
+        ident = np.tile(np.eye(3).ravel(), (mesh.n_faces, 1)).reshape(-1, 3)
+        want = binding.L @ self.rest_points
+        if not np.allclose(self._face_rhs @ ident, want, rtol=0,
+                           atol=1e-8 * max(np.abs(want).max(), 1e-300) + 1e-12):
+            raise CurvenetError("the binding's Laplacian is not the polygonal Laplacian of this mesh")
+
+    def _face_operators(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """Face averaging (F × N) and the right-hand side map (N × 3F) ``Σ_f L_f X̆_f G_fᵀ``."""
+        mesh = self.mesh
+        counts, offsets = mesh.face_counts, mesh.face_offsets
+        nf = mesh.n_faces
+        mean = sp.csr_matrix((1.0 / counts[mesh.corner_face], (mesh.corner_face, mesh.face_indices)),
+                             shape=(nf, mesh.n_points))
+        area_eps = 1e-12 * mesh.mean_edge_length() ** 2      # as polygon_laplacian
+        rows, cols, vals = [], [], []
+        for n in np.unique(counts):
+            faces = np.flatnonzero(counts == n)
+            idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]
+            Xf = self.rest_points[idx]
+            K = face_stiffness(Xf, 1.0, area_eps) @ Xf                  # (F, n, 3)
+            rows.append(np.repeat(idx, 3, axis=1).ravel())
+            cols.append((3 * faces[:, None, None] + np.arange(3)).repeat(n, axis=1).reshape(len(faces), -1).ravel())
+            vals.append(K.reshape(len(faces), -1).ravel())
+        rhs = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=(mesh.n_points, 3 * nf))
+        return mean, rhs
+
+    def gradients(self, control_points: np.ndarray) -> np.ndarray:
+        """Per-sample deformation gradients ``F`` (M, 3, 3) for posed control points.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array
+
+        Returns
+        -------
+        (M, 3, 3) array
+        """
+        C = self._check(control_points)
+        return self._gradient_offsets(C) + np.eye(3)
+
+    def _gradient_offsets(self, C: np.ndarray) -> np.ndarray:
+        """``F − I`` per sample (exactly 0-ish at rest: same operations, same bits)."""
+        fr = self._frames
+        t, length, n, w = fr.evaluate(C)
+        stretch = length / self._rest_l
+        G = np.empty((fr.M, 3, 3))
+        k = fr.framed
+        if len(k):
+            frame = np.stack([t[k], np.cross(n[k], t[k]), n[k]], axis=-1)
+            ws = w[k] / self._rest_w[k]
+            scale = np.stack([stretch[k], ws, np.sqrt(stretch[k] * ws)], axis=-1)
+            G[k] = (frame * scale[:, None, :]) @ self._rest_frame[k].transpose(0, 2, 1)
+        i = fr.iso
+        if len(i):
+            G[i] = stretch[i, None, None] * _min_rotation(self._rest_t[i], t[i])
+        G -= np.eye(3)
+        bad = ~np.isfinite(G).all(axis=(1, 2))
+        if bad.any():
+            c = self.curvenet.curves[int(self.binding.raster.curve[np.flatnonzero(bad)[0]])].name
+            raise CurvenetError(f"curve '{c}' collapses in this pose (its samples meet, or its "
+                                "branches at an intersection line up)")
+        return G
+
+    def _check(self, control_points) -> np.ndarray:
+        C = np.asarray(control_points, dtype=np.float64)
+        if C.shape != self.rest_controls.shape:
+            raise CurvenetError(f"expected control points of shape {self.rest_controls.shape}, got {C.shape}")
+        if not np.isfinite(C).all():
+            raise CurvenetError("control points must be finite")
+        return C
+
+    def deform(self, control_points: np.ndarray) -> np.ndarray:
+        """Mesh points for posed control points.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array_like
+            The curvenet's control points, posed.
+
+        Returns
+        -------
+        (N, 3) array
+            Deformed points; unreached components stay at rest.
+
+        Examples
+        --------
+        See the module docstring.
+        """
+        C = self._check(control_points)
+        b = self.binding
+        G = self._gradient_offsets(C)
+        M = len(G)
+        # Columns ordered (a, b) so that the per-face rows reshape straight into (3F, 3).
+        g = b.solve(G.transpose(0, 2, 1).reshape(M, 9), fill=0.0)
+        gf = self._face_mean @ g
+        rhs = self._face_rhs @ gf.reshape(-1, 3)
+        move = (b.S @ C - self._rest_samples) - np.einsum("mij,mj->mi", G, self._offset)
+        rhs += b.kappa * (self._Bt @ move)
+        return self.rest_points + b.solve_rhs(rhs, fill=0.0)
+
+
+# ---------------------------------------------------------------------------
+# graph node
+
+
+@register_node
+class ProfileMoverNode(Node):
+    """Graph node: posed control points → deformed mesh points.
+
+    Input ``control_points`` ((P, 3), required); output ``points`` ((N, 3)).
+    Saved as the curvenet's JSON with ``kappa`` and ``density``; the mesh
+    comes from the load context (``{"mesh": PolyMesh}`` or the mesh itself)
+    and the binding is rebuilt on load.
+
+    Parameters
+    ----------
+    mover : ProfileMover
+
+    Example
+    -------
+    >>> # node = ProfileMoverNode(ProfileMover(mesh, net))
+    >>> # node.compute(control_points=net.rest_positions)["points"]
+    """
+
+    inputs = {"control_points": Port("points")}
+    outputs = {"points": Port("points")}
+
+    def __init__(self, mover: ProfileMover):
+        super().__init__()
+        self.mover = mover
+
+    def compute(self, control_points: np.ndarray) -> dict:
+        """The deformed points for the posed control points."""
+        return {"points": self.mover.deform(control_points)}
+
+    def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
+        """The curvenet (its own JSON format), kappa and density."""
+        m = self.mover
+        return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density}
+
+    @classmethod
+    def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
+        """Rebuild from :meth:`to_json`, binding again on the context's mesh."""
+        mesh = context.get("mesh") if isinstance(context, Mapping) else context
+        if not isinstance(mesh, PolyMesh):
+            raise FormatError(f"node type {cls.type_name}: loading needs the mesh, as "
+                              "context={'mesh': PolyMesh}")
+        try:
+            net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
+            kappa, density = float(data["kappa"]), float(data["density"])
+            return cls(ProfileMover(mesh, net, kappa=kappa, density=density))
+        except (KeyError, TypeError, ValueError) as e:
+            if isinstance(e, FormatError):
+                raise
+            raise FormatError(f"node type {cls.type_name}: malformed saved data ({e})") from e
