@@ -10,10 +10,11 @@ rim (the inner lip seam) continues inward as a tube that closes into a
 pouch, the mouth bag. The only boundary is the neck.
 
 Shape comes from a smooth base head (a swept ellipse profile, embedded by
-construction) bent by shears ``z += f(x, y) w(z)`` with ``1 + f w' > 0``.
-Each shear is a diffeomorphism of space, so the bent head, lips and mouth
-bag cannot intersect themselves or each other if the base ones do not, at
-any resolution.
+construction, with the mouth bag swept inside it) bent by shears
+``z += f(x, y) w(z)`` with ``1 + f w' > 0`` and, for the ears, a scaling
+``x *= 1 + e(y, z)`` with ``e > -1``. Each is a diffeomorphism of space, so
+the bent head, lips and mouth bag cannot intersect themselves or each other
+if the base ones do not, at any resolution.
 
 Units are cm, +y up, the face looks down +z and +x is the character's own
 left. The mesh is mirror symmetric about ``x = 0`` exactly.
@@ -29,9 +30,10 @@ from scipy.interpolate import PchipInterpolator
 from facerig.mesh import PolyMesh
 
 # -- base head ----------------------------------------------------------------
-# The generatrix is parametrised by a polar angle phi: an ellipse arc from the
-# crown (phi = 0) to the widest ring (phi = pi/2), then a straight descent in y
-# while the radius eases into the neck.
+# The generatrix is parametrised by a polar angle phi: an elliptic arc, its
+# radius squared off a little, from the crown (phi = 0) to the widest ring
+# (phi = pi/2), then a straight descent in y while the radius eases into the
+# neck. Rings are spaced in phi, so they stay even over the crown.
 _YC = 4.0            # height of the widest ring (the temples)
 _RY = 9.0            # crown at _YC + _RY
 _AX = 7.5            # half-width of the skull
@@ -187,6 +189,7 @@ _THETA_TAB = np.linspace(0.0, np.pi, _TABLE)
 
 
 def _cumulative(x, g):
+    """Trapezoid-rule running integral of samples ``g`` over ``x``, from 0."""
     return np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(x))])
 
 
@@ -213,6 +216,7 @@ class _Layout:
 
 
 def _layout_for(c: float) -> _Layout:
+    """Grid sizes at resolution ``c`` (samples per unit of the cumulative densities)."""
     rings = max(12, int(round(c * _PSI_PHI[-1])))
     seam = min(max(4, int(round(c * _PSI_SEAM))), rings - 6)
     half = max(10, int(round(c * _PSI_THETA[-1])))
@@ -222,6 +226,7 @@ def _layout_for(c: float) -> _Layout:
 
 
 def _layout(target_points: int) -> _Layout:
+    """The grid sizes whose point count is closest to ``target_points``."""
     # The point count grows with the resolution c; bisect on it (a few dozen
     # scalar steps, independent of the mesh size).
     lo, hi = 1e-3, 1e3
@@ -252,20 +257,8 @@ def _graded(psi_tab, x_tab, psi_pin, x_pin, n_before, n_total, x_end):
 
 # -- construction -------------------------------------------------------------
 
-@dataclass(frozen=True)
-class _Face:
-    """The default face's arrays and the structure needed to name its parts."""
-
-    points: np.ndarray
-    counts: np.ndarray
-    indices: np.ndarray
-    mirror: np.ndarray        # point index of each point's mirror image
-    upper_seam: np.ndarray    # corner, upper lip's inner edge (+x to -x), corner
-    lower_seam: np.ndarray    # corner, lower lip's inner edge (+x to -x), corner
-    bag: np.ndarray           # point indices of the mouth bag behind the seam
-
-
-def _build(lay: _Layout) -> _Face:
+def _build(lay: _Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, face counts and face indices of the default face for one layout."""
     M, rs, h, k, D = lay.rings, lay.seam_ring, lay.half, lay.k, lay.bag
     n = 2 * h
     phi = _graded(_PSI_PHI, _PHI_TAB, _PSI_SEAM, _PHI_SEAM, rs, M, _PHI_END)[1:]
@@ -304,7 +297,8 @@ def _build(lay: _Layout) -> _Face:
     rim = np.concatenate([grid, lower])[ring0 - 1]
     s = (np.arange(1, D + 1) / D)[:, None]
     ell = np.sqrt(np.clip(1.0 - loop_lam * loop_lam, 0.0, None))[None, :]
-    h_end = 0.5 * 0.7 * _X_CORNER / k
+    # The closed end is about one rim spacing tall, so the cap's quads come out square-ish.
+    h_end = 0.35 * _X_CORNER / k
     height = _BAG_HEIGHT * np.sin(np.pi * s) + h_end * s
     width = 1.0 + 0.15 * np.sin(np.pi * s) - 0.3 * s
     bag = np.stack(np.broadcast_arrays(
@@ -348,7 +342,7 @@ def _build(lay: _Layout) -> _Face:
     take = mirror < np.arange(len(points))
     points[take] = points[mirror[take]] * np.array([-1.0, 1.0, 1.0])
     points[mirror == np.arange(len(points)), 0] = 0.0
-    return _Face(points, counts, indices, mirror, upper_seam, lower_seam, bag_ids.ravel())
+    return points, counts, indices
 
 
 # -- public API -----------------------------------------------------------------
@@ -384,8 +378,7 @@ def default_face(target_points: int = 5000) -> PolyMesh:
     """
     if target_points < 500:
         raise ValueError(f"target_points must be at least 500, got {target_points}")
-    f = _build(_layout(int(target_points)))
-    return PolyMesh(f.points, f.counts, f.indices)
+    return PolyMesh(*_build(_layout(int(target_points))))
 
 
 def _landmark_params():
@@ -408,8 +401,7 @@ def default_landmarks(mesh: PolyMesh | None = None) -> dict[str, list[float]]:
     Parameters
     ----------
     mesh : PolyMesh, optional
-        A mesh made by :func:`default_face` at any resolution (possibly
-        moved point by point, as long as it stays close to the rest shape).
+        A mesh made by :func:`default_face`, at any resolution.
         Default: ``default_face()``.
 
     Returns
@@ -446,7 +438,7 @@ def default_landmarks(mesh: PolyMesh | None = None) -> dict[str, list[float]]:
         out[name] = pts[i].tolist()
     front = centre[pts[centre, 1] > _Y_SEAM]
     out["nose_tip"] = pts[front[np.argmax(pts[front, 2])]].tolist()
-    chin = centre[(pts[centre, 1] < _Y_SEAM - 2.3) & (pts[centre, 1] > _Y_SEAM - 5.0)
-                  & (pts[centre, 2] > 6.0)]
+    # The mouth bag lies behind the skin, so it never wins a most-forward test.
+    chin = centre[(pts[centre, 1] < _Y_SEAM - 2.3) & (pts[centre, 1] > _Y_SEAM - 5.0)]
     out["chin"] = pts[chin[np.argmax(pts[chin, 2])]].tolist()
     return out
