@@ -1,0 +1,182 @@
+"""The ``facerig`` command: demo, build, pose, info.
+
+Errors print one line to stderr and exit with status 1 (``--debug`` shows
+the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FacerigError
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _face_crop(rig) -> np.ndarray:
+    """Faces of the front of the face around the mouth, for pictures."""
+    m, fr = rig.mesh, rig.frame
+    loc = fr.to_local(m.points)
+    cen = np.add.reduceat(loc[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
+    a = fr.half_width
+    return ((np.abs(cen[:, 0]) < 3.5 * a) & (cen[:, 1] < 1.6 * fr.nose)
+            & (cen[:, 1] > -1.9 * fr.chin) & (cen[:, 2] > -1.5 * a))
+
+
+def curvenet_polylines(rig, control_points) -> list[np.ndarray]:
+    """The posed curvenet as dense polylines (its rasterized samples, per curve)."""
+    samples = rig.binding.S @ control_points
+    return [samples[s] for s in rig.binding.raster.slices]
+
+
+def export_pose(rig, path: Path, points: np.ndarray) -> None:
+    """Write one posed mesh to USD, OBJ or PLY (by extension), atomically."""
+    from .io import write_mesh
+    from .usd import write_animation
+    if path.suffix.lower() in (".usda", ".usdc", ".usd"):
+        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization))
+    else:
+        write_mesh(path, rig.mesh, points=points)
+
+
+def cmd_demo(args) -> int:
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+
+    from .plot import plot_maps, plot_poses
+    from .usd import write_animation
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    _progress(f"[1/5] generating the built-in face ({args.points} points)")
+    mesh = default_face(args.points)
+    _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
+    rig = build(mesh, default_landmarks(mesh))
+    names = list(rig.expressions)
+    poses, nets = {}, []
+    _progress(f"[3/5] posing {len(names)} expressions")
+    for i, name in enumerate(names):
+        poses[name] = np.array(rig.pose_expression(name))
+        nets.append(curvenet_polylines(rig, np.asarray(rig.graph.get("poser.control_points"))))
+        _progress(f"      {i + 1}/{len(names)} {name}")
+    _progress("[4/5] writing expressions.usda and one OBJ per expression")
+    write_animation(out / "expressions.usda", rig.mesh, [poses[n] for n in names],
+                    primvars=dict(rig.parametrization), curves=nets)
+    from .io import write_mesh
+    for name in names:
+        write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
+    rig.save(out / "face.rig.json")
+    _progress("[5/5] rendering expressions.png and maps.png")
+    crop = _face_crop(rig)
+    plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
+    plot_maps(rig.mesh, dict(rig.parametrization), out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    _progress(f"done in {time.perf_counter() - t0:.1f} s: {out.resolve()}")
+    return 0
+
+
+def cmd_build(args) -> int:
+    from rigs.face import build
+
+    from .io import read_mesh
+    mesh = read_mesh(args.mesh)
+    _progress(f"building the rig on {args.mesh} ({mesh.n_points} points, {mesh.n_faces} faces)")
+    rig = build(mesh, args.landmarks)
+    rig.save(args.out)
+    _progress(f"wrote {args.out}")
+    return 0
+
+
+def _parse_set(items) -> dict[str, float]:
+    values = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise FacerigError(f"--set expects name=value, got {item!r}")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise FacerigError(f"--set {name}: {value!r} is not a number") from None
+    return values
+
+
+def cmd_pose(args) -> int:
+    from rigs.face import load
+    rig = load(args.rig)
+    if args.expression:
+        if args.expression not in rig.expressions:
+            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
+                               f"{', '.join(rig.expressions)}")
+        values = dict(rig.expressions[args.expression])
+    else:
+        values = {}
+    values.update(_parse_set(args.set))
+    points = np.array(rig.pose(**values))
+    export_pose(rig, Path(args.out), points)
+    _progress(f"wrote {args.out}")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from rigs.face import load
+    rig = load(args.rig)
+    m = rig.mesh
+    print(f"mesh: {m.n_points} points, {m.n_faces} faces, {m.n_components} parts, "
+          f"mean edge {m.mean_edge_length():.4g}")
+    print(f"curvenet: {rig.curvenet.n_points} points, {len(rig.curvenet.curves)} curves "
+          f"({', '.join(c.name for c in rig.curvenet.curves)})")
+    print(f"maps: {', '.join(rig.curvenet.map_names)}; parts no curve reaches: {len(rig.binding.unreached)}")
+    print("controls:")
+    for c in rig.controls.values():
+        print(f"  {c.name:22s} [{c.min:g}, {c.max:g}] default {c.default:g}")
+    print(f"expressions: {', '.join(rig.expressions)}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command-line parser."""
+    p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="build the rig on the built-in face, pose, export, render")
+    d.add_argument("--out", default="facerig-demo", help="output folder (default facerig-demo)")
+    d.add_argument("--points", type=int, default=5000, help="resolution of the built-in face")
+    d.set_defaults(run=cmd_demo)
+    b = sub.add_parser("build", help="build a rig on a mesh from landmarks")
+    b.add_argument("mesh")
+    b.add_argument("--landmarks", required=True)
+    b.add_argument("--out", required=True, help="rig file to write (JSON + .npz)")
+    b.set_defaults(run=cmd_build)
+    q = sub.add_parser("pose", help="pose a rig and export the mesh")
+    q.add_argument("rig")
+    q.add_argument("--expression")
+    q.add_argument("--set", action="append", metavar="NAME=VALUE")
+    q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
+    q.set_defaults(run=cmd_pose)
+    i = sub.add_parser("info", help="describe a rig")
+    i.add_argument("rig")
+    i.set_defaults(run=cmd_info)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status."""
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except FacerigError as e:
+        if args.debug:
+            raise
+        print(f"facerig: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:
+        if args.debug:
+            raise
+        print(f"facerig: error: {e.strerror or e}: {e.filename or ''}".rstrip(": "), file=sys.stderr)
+        return 1

@@ -1,0 +1,83 @@
+"""The face rig: mouth, lips and jaw on any face from a few landmarks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from facerig.errors import FormatError, RigError
+from facerig.mesh import PolyMesh
+
+from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
+from .seam import SEAM_LANDMARKS, LipSeam, find_lip_seam, landmark_vertices, open_mouth
+from .template import MAPS, MouthFrame, mouth_frame, refit_template
+
+LANDMARKS = ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_center",
+             "upper_lip_top", "lower_lip_bottom", "chin", "nose_tip")
+
+
+def read_landmarks(path) -> dict:
+    """Read a landmarks JSON file (``{"units": ..., "landmarks": {name: [x, y, z]}}``).
+
+    Raises
+    ------
+    FormatError
+        Naming the file and what is wrong.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as e:
+        raise FormatError(f"{path}: cannot read ({e.strerror})") from None
+    except json.JSONDecodeError as e:
+        raise FormatError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    lm = data.get("landmarks") if isinstance(data, dict) else None
+    if not isinstance(lm, dict):
+        raise FormatError(f"{path}: field 'landmarks' must be an object of name → [x, y, z]")
+    return lm
+
+
+def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0) -> FaceRig:
+    """Build the mouth / lip / jaw rig on a face.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The neutral face (any polygons, any number of parts).
+    landmarks : dict or path
+        The landmarks (see DESIGN.md), or a landmarks JSON file.
+    kappa, density
+        Parametrization settings.
+
+    Returns
+    -------
+    FaceRig
+
+    Raises
+    ------
+    RigError
+        A landmark is missing or off the mesh, or no lip seam joins them.
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+    >>> rig.pose().shape == (rig.mesh.n_points, 3)
+    True
+    """
+    lm = read_landmarks(landmarks) if isinstance(landmarks, (str, Path)) else dict(landmarks)
+    missing = [k for k in LANDMARKS if k not in lm]
+    if missing:
+        raise RigError(f"landmarks missing: {', '.join(missing)}")
+    seam = find_lip_seam(mesh, lm)
+    opened, removed = open_mouth(mesh, seam)
+    net, frame = refit_template(opened, lm, seam)
+    lv = landmark_vertices(opened, lm, names=LANDMARKS)
+    meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),
+            "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist()}
+    return assemble(opened, net, frame, meta, kappa=kappa, density=density)
+
+
+__all__ = ["build", "load", "read_landmarks", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",
+           "find_lip_seam", "open_mouth", "refit_template", "mouth_frame", "LipSeam", "MouthFrame",
+           "landmark_vertices", "SEAM_LANDMARKS", "assemble"]

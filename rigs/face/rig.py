@@ -1,0 +1,408 @@
+"""The mouth / lip / jaw face rig as a node graph.
+
+::
+
+    NetMaps ──► Remap (jaw, lip reach, sides, upper) ──► MouthPoser ──► ProfileMover ──► FaceOutput
+       │                                 JawNode ──────────┘   (skinned curvenet)           ▲
+       └──► Parametrize (maps on the mesh) ──► Remap (gate) ───────────────────────────────┘
+
+Controls are graph inputs: the jaw channels drive a :class:`deformers.skin.JawNode`
+whose transform skins the curvenet's control points; lip and corner controls
+add offsets weighted by remapped curvenet maps; the Profile Mover carries the
+posed net to the surface; a remapped ``radial`` map gates the result so
+nothing beyond the anchor loop moves, and mesh parts no curve reaches
+(teeth, gums) follow the jaw rigidly or stay still.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from deformers.profile_mover import ProfileMover, ProfileMoverNode
+from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
+from facerig.binding import Binding
+from facerig.curvenet import Curvenet
+from facerig.errors import FormatError, RigError
+from facerig.graph import Graph, Node, Port, register_node
+from facerig.mesh import PolyMesh
+from facerig.parametrize import Parametrization
+from facerig.remap import RemapNode, RemapSpline
+from facerig.rig import Control, Rig
+
+from .template import MAPS, MouthFrame
+
+LIP_CONTROLS = (
+    "mouth_side", "smile_l", "smile_r", "frown_l", "frown_r", "pucker", "funnel",
+    "upper_lip_raise_l", "upper_lip_raise_r", "lower_lip_depress_l", "lower_lip_depress_r",
+    "lip_press", "lip_stretch_l", "lip_stretch_r", "lips_part",
+)
+
+CONTROLS = [
+    Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 20° at 1)"),
+    Control("jaw_side", 0.0, -1.0, 1.0, doc="jaw to the character's left (+) or right (−)"),
+    Control("jaw_forward", 0.0, -1.0, 1.0, doc="jaw forward (+) or back (−)"),
+    Control("mouth_side", 0.0, -1.0, 1.0, doc="the whole mouth to the left (+) or right (−)"),
+    *[Control(n, 0.0, 0.0, 1.0) for n in LIP_CONTROLS[1:]],
+]
+
+EXPRESSIONS = {
+    "neutral": {},
+    "smile": {"smile_l": 1.0, "smile_r": 1.0},
+    "frown": {"frown_l": 1.0, "frown_r": 1.0},
+    "ah": {"jaw_open": 1.0, "lips_part": 0.3},
+    "oo": {"pucker": 1.0, "jaw_open": 0.15},
+    "ee": {"lip_stretch_l": 1.0, "lip_stretch_r": 1.0, "smile_l": 0.3, "smile_r": 0.3, "jaw_open": 0.1},
+    "funnel": {"funnel": 1.0, "jaw_open": 0.25},
+    "sneer": {"upper_lip_raise_l": 1.0, "lips_part": 0.2},
+    "snarl": {"upper_lip_raise_l": 1.0, "upper_lip_raise_r": 1.0, "lower_lip_depress_l": 0.6,
+              "lower_lip_depress_r": 0.6, "jaw_open": 0.15},
+    "surprise": {"jaw_open": 0.6, "funnel": 0.4},
+    "jaw_left": {"jaw_side": 1.0, "jaw_open": 0.1},
+    "jaw_right": {"jaw_side": -1.0, "jaw_open": 0.1},
+    "lip_press": {"lip_press": 1.0},
+}
+
+#: The default remap splines: (node name, the net map it reads, keys).
+NET_REMAPS = {
+    "jaw_weight": ("v", [(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]),
+    "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
+    "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
+    "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
+    "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
+    "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
+}
+GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
+
+
+def _context(context) -> Mapping:
+    if not isinstance(context, Mapping) or "curvenet" not in context:
+        raise FormatError("a face rig node needs the load context of FaceRig.load")
+    return context
+
+
+@register_node
+class NetMaps(Node):
+    """The curvenet's four maps on its control points (auto-smooth solved).
+
+    Input ``revision`` (int) is bumped on every weight edit so the graph
+    knows the net's weights changed.
+    """
+
+    inputs = {"revision": Port("int", 0)}
+    outputs = {m: Port("array") for m in MAPS}
+
+    def __init__(self, curvenet: Curvenet):
+        super().__init__()
+        self.curvenet = curvenet
+
+    def compute(self, revision: int) -> dict:
+        W = self.curvenet.weight_matrix(MAPS)
+        return {m: W[:, k] for k, m in enumerate(MAPS)}
+
+    def to_json(self, arrays):
+        return {}
+
+    @classmethod
+    def from_json(cls, data, arrays, context=None):
+        return cls(_context(context)["curvenet"])
+
+
+@register_node
+class Parametrize(Node):
+    """The parametrization solve: curvenet maps → maps on every mesh point (one factor)."""
+
+    inputs = {f"net_{m}": Port("array") for m in MAPS}
+    outputs = {m: Port("array") for m in MAPS}
+
+    def __init__(self, binding: Binding):
+        super().__init__()
+        self.binding = binding
+
+    def compute(self, **maps) -> dict:
+        W = np.stack([maps[f"net_{m}"] for m in MAPS], axis=1)
+        X = self.binding.solve(self.binding.S @ W, fill=0.0)
+        return {m: X[:, k] for k, m in enumerate(MAPS)}
+
+    def to_json(self, arrays):
+        return {}
+
+    @classmethod
+    def from_json(cls, data, arrays, context=None):
+        return cls(_context(context)["binding"])
+
+
+def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
+    """Per-control offsets (mouth frame) of each control point at control value 1."""
+    one = np.ones(len(q))
+    ex, ey, ez = np.eye(3)
+    reach = w["lip_reach"]
+    L, R = w["side_l"] * reach, w["side_r"] * reach
+    U, D = w["upper"] * reach, (1 - w["upper"]) * reach
+    vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
+    return {
+        "mouth_side": vec(reach, 0.35 * ex),
+        "smile_l": vec(L, [0.30, 0.28, -0.12]),
+        "smile_r": vec(R, [-0.30, 0.28, -0.12]),
+        "frown_l": vec(L, [0.05, -0.28, 0.0]),
+        "frown_r": vec(R, [-0.05, -0.28, 0.0]),
+        "lip_stretch_l": vec(L, [0.35, 0.0, -0.05]),
+        "lip_stretch_r": vec(R, [-0.35, 0.0, -0.05]),
+        "pucker": vec(reach, 0.45 * ez) - 0.45 * reach[:, None] * q[:, 0:1] * ex
+        - 0.2 * reach[:, None] * q[:, 1:2] * ey,
+        "funnel": vec(reach, 0.3 * ez) - 0.25 * reach[:, None] * q[:, 0:1] * ex + vec(U - D, 0.25 * ey),
+        "upper_lip_raise_l": vec(U * w["side_l"], [0.0, 0.35, 0.05]),
+        "upper_lip_raise_r": vec(U * w["side_r"], [0.0, 0.35, 0.05]),
+        "lower_lip_depress_l": vec(D * w["side_l"], [0.0, -0.35, 0.03]),
+        "lower_lip_depress_r": vec(D * w["side_r"], [0.0, -0.35, 0.03]),
+        "lip_press": vec(D - U, 0.08 * ey) - vec(reach, 0.08 * ez),
+        "lips_part": vec(U - D, 0.12 * ey) + 0 * one[:, None],
+    }
+
+
+@register_node
+class MouthPoser(Node):
+    """Poses the curvenet: lip offsets weighted by remapped maps, then jaw skinning.
+
+    Inputs: the jaw ``transforms`` (root, jaw), the remapped per-point weights
+    (``jaw_weight``, ``jaw_reach``, ``lip_reach``, ``side_l``, ``side_r``,
+    ``upper``) and one float per lip control. Output ``control_points``.
+    """
+
+    inputs = {"transforms": Port("transforms"),
+              **{k: Port("array") for k in NET_REMAPS},
+              **{c: Port("float", 0.0) for c in LIP_CONTROLS}}
+    outputs = {"control_points": Port("points")}
+
+    def __init__(self, rest_controls: np.ndarray, frame: MouthFrame, rest_world: np.ndarray):
+        super().__init__()
+        self.rest = np.asarray(rest_controls, float)
+        self.frame = frame
+        self.rest_world = np.asarray(rest_world, float)
+        self.local = frame.to_local(self.rest)
+        self.axes = np.stack([frame.x, frame.y, frame.z])
+
+    def compute(self, transforms, **inputs) -> dict:
+        w = {k: np.asarray(inputs[k]) for k in NET_REMAPS}
+        basis = _offset_basis(self.local, self.frame.half_width, w)
+        offset = sum(float(inputs[c]) * basis[c] for c in LIP_CONTROLS)
+        lipped = self.rest + np.asarray(offset) @ self.axes
+        jw = np.clip(w["jaw_weight"] * w["jaw_reach"], 0.0, 1.0)
+        weights = SkinWeights.from_dense(np.stack([1 - jw, jw], axis=1))
+        return {"control_points": skin(lipped, weights, self.rest_world, transforms)}
+
+    def to_json(self, arrays):
+        arrays["rest"] = self.rest
+        arrays["rest_world"] = self.rest_world
+        return {"rest": {"$array": "rest"}, "rest_world": {"$array": "rest_world"},
+                "frame": self.frame.to_json()}
+
+    @classmethod
+    def from_json(cls, data, arrays, context=None):
+        try:
+            return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"])
+        except (KeyError, TypeError) as e:
+            raise FormatError(f"node type MouthPoser: malformed saved data ({e})") from None
+
+
+@register_node
+class FaceOutput(Node):
+    """Final points: the mover's result gated by a remapped map; unreached parts follow the jaw.
+
+    ``held_jaw`` gives, per mesh point, how much a point of an unreached
+    component (teeth, gums) follows the jaw (1 lower, 0 upper); other points
+    use the gate.
+    """
+
+    inputs = {"deformed": Port("points"), "gate": Port("array"), "transforms": Port("transforms")}
+    outputs = {"points": Port("points")}
+
+    def __init__(self, rest: np.ndarray, held: np.ndarray, held_jaw: np.ndarray):
+        super().__init__()
+        self.rest = np.asarray(rest, float)
+        self.held = np.asarray(held, bool)
+        self.held_jaw = np.asarray(held_jaw, float)
+
+    def compute(self, deformed, gate, transforms) -> dict:
+        out = self.rest + np.asarray(gate)[:, None] * (np.asarray(deformed) - self.rest)
+        if self.held.any():
+            h = self.held
+            M = transforms[1] @ np.linalg.inv(transforms[0])
+            rig = self.rest[h] @ M[:3, :3].T + M[:3, 3]
+            wj = self.held_jaw[h][:, None]
+            out[h] = (1 - wj) * self.rest[h] + wj * rig
+        return {"points": out}
+
+    def to_json(self, arrays):
+        arrays["held_jaw"] = self.held_jaw
+        return {"held_jaw": {"$array": "held_jaw"}}
+
+    @classmethod
+    def from_json(cls, data, arrays, context=None):
+        ctx = _context(context)
+        return cls(ctx["mesh"].points, ctx["binding"].held, arrays["held_jaw"])
+
+
+def _jaw_driver(frame: MouthFrame) -> JawDriver:
+    a = frame.half_width
+    sk = Skeleton(["head", "jaw"], [-1, 0], np.tile(np.eye(4), (2, 1, 1)))
+    pivot = frame.to_world([0.0, 0.55 * frame.nose, -3.6 * a])
+    return JawDriver(sk, "jaw", pivot, frame.x, frame.y, frame.z, open_gain=0.35,
+                     side_gain=0.12, side_slide=0.1 * a, forward_gain=0.25 * a)
+
+
+class FaceRig(Rig):
+    """A mouth / lip / jaw rig on one face: a :class:`facerig.Rig` with its curvenet.
+
+    Build one with :func:`rigs.face.build`. Beyond :class:`facerig.Rig`:
+    ``curvenet``, ``mesh``, ``parametrization``, ``set_net_weight``,
+    ``set_remap``, ``transfer``.
+    """
+
+    def __init__(self, graph, controls, control_inputs, output, rest_points=None,
+                 expressions=None, metadata=None, *, mesh: PolyMesh, curvenet: Curvenet,
+                 binding: Binding, frame: MouthFrame):
+        super().__init__(graph, controls, control_inputs, output, rest_points, expressions, metadata)
+        self.mesh = mesh
+        self.curvenet = curvenet
+        self.binding = binding
+        self.frame = frame
+        self._revision = 0
+
+    @property
+    def parametrization(self) -> Parametrization:
+        """The four maps on the mesh, from the graph's parametrization node."""
+        maps = {m: self.graph.get(f"parametrize.{m}") for m in MAPS}
+        W = self.curvenet.weight_matrix(MAPS)
+        Sw = self.binding.S @ W
+        X = np.stack([maps[m] for m in MAPS], 1)
+        res = np.abs(self.binding.B @ X - Sw)
+        return Parametrization(maps, list(self.binding.unreached),
+                               {m: res[:, k] for k, m in enumerate(MAPS)}, self.binding)
+
+    def set_net_weight(self, map_name: str, point_id: int, value: float | None) -> None:
+        """Edit a curvenet weight (``None`` = auto-smooth); re-solves without refactorizing."""
+        if value is None:
+            self.curvenet.set_auto_smooth(map_name, point_id)
+        else:
+            self.curvenet.set_weight(map_name, point_id, value)
+        self._revision += 1
+        self.graph.set("net_maps.revision", self._revision)
+
+    def remap(self, name: str) -> RemapSpline:
+        """The remap spline of node ``name`` (``jaw_weight``, ``lip_reach``, …, ``gate``)."""
+        return self.graph.get(f"{name}.spline")
+
+    def set_remap(self, name: str, spline: RemapSpline) -> None:
+        """Replace a remap spline; only what is downstream of it recomputes."""
+        self.graph.set(f"{name}.spline", spline)
+
+    def transfer(self, points) -> "FaceRig":
+        """Re-target the rig to a mesh of the same connectivity, keeping the authored weights.
+
+        Parameters
+        ----------
+        points : (N, 3) array
+            The other mesh's positions.
+
+        Returns
+        -------
+        FaceRig
+        """
+        mesh = self.mesh.with_points(points)
+        net = Curvenet.from_json(self.curvenet.to_json(), mesh)
+        lm = {k: mesh.points[v].tolist() for k, v in self.metadata["landmark_vertices"].items()}
+        from .template import mouth_frame
+        return assemble(mesh, net, mouth_frame(lm), dict(self.metadata))
+
+    # -- files --------------------------------------------------------------
+
+    def to_json(self, arrays):
+        data = super().to_json(arrays)
+        arrays["mesh_points"] = np.asarray(self.mesh.points)
+        arrays["mesh_face_counts"] = np.asarray(self.mesh.face_counts)
+        arrays["mesh_face_indices"] = np.asarray(self.mesh.face_indices)
+        data["face_rig"] = {"curvenet": self.curvenet.to_json(), "frame": self.frame.to_json(),
+                            "kappa": self.binding.kappa, "density": self.binding.density}
+        return data
+
+    @classmethod
+    def from_json(cls, data, arrays, context=None):
+        try:
+            fr = data["face_rig"]
+            mesh = PolyMesh(arrays["mesh_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
+            net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
+            frame = MouthFrame.from_json(fr["frame"])
+            kappa, density = float(fr["kappa"]), float(fr["density"])
+        except KeyError as e:
+            raise FormatError(f"face rig file lacks {e}") from None
+        binding = Binding(mesh, net, kappa=kappa, density=density)
+        ctx = {"mesh": mesh, "curvenet": net, "binding": binding}
+        base = Rig.from_json(data, arrays, ctx)
+        return cls(base.graph, list(base.controls.values()), base.control_inputs, base.output,
+                   base.rest_points, base.expressions, base.metadata,
+                   mesh=mesh, curvenet=net, binding=binding, frame=frame)
+
+
+def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
+             kappa: float | None = None, density: float = 5.0) -> FaceRig:
+    """Wire the face rig's graph for a refit curvenet on a mesh.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+    net : Curvenet
+        The refit template, with the four maps.
+    frame : MouthFrame
+    metadata : dict
+        Kept with the rig (landmark vertices, removed faces, …).
+    kappa, density
+        As for :class:`facerig.Binding`.
+
+    Returns
+    -------
+    FaceRig
+    """
+    binding = Binding(mesh, net, kappa=kappa, density=density)
+    mover = ProfileMover(mesh, net, binding=binding)
+    driver = _jaw_driver(frame)
+    rest_world = driver.transforms(0.0, 0.0, 0.0)
+    g = Graph()
+    g.add(NetMaps(net), "net_maps")
+    g.add(Parametrize(binding), "parametrize")
+    for m in MAPS:
+        g.connect(f"net_maps.{m}", f"parametrize.net_{m}")
+    g.add(JawNode(driver), "jaw")
+    g.add(MouthPoser(net.rest_positions, frame, rest_world), "poser")
+    g.connect("jaw.transforms", "poser.transforms")
+    for name, (src, keys) in NET_REMAPS.items():
+        g.add(RemapNode(), name)
+        g.connect(f"net_maps.{src}", f"{name}.x")
+        g.set(f"{name}.spline", RemapSpline(keys))
+        g.connect(f"{name}.y", f"poser.{name}")
+    g.add(ProfileMoverNode(mover), "mover")
+    g.connect("poser.control_points", "mover.control_points")
+    g.add(RemapNode(), "gate")
+    g.connect("parametrize.radial", "gate.x")
+    g.set("gate.spline", RemapSpline(GATE_KEYS))
+    # Unreached parts below the seam (lower teeth, gums) follow the jaw.
+    held = binding.held
+    below = frame.to_local(mesh.points)[:, 1] < 0
+    comp = mesh.components
+    frac = np.bincount(comp, weights=below.astype(float), minlength=mesh.n_components) / np.maximum(
+        np.bincount(comp, minlength=mesh.n_components), 1)
+    held_jaw = np.where(held, (frac[comp] > 0.5).astype(float), 0.0)
+    g.add(FaceOutput(mesh.points, held, held_jaw), "out")
+    g.connect("mover.points", "out.deformed")
+    g.connect("gate.y", "out.gate")
+    g.connect("jaw.transforms", "out.transforms")
+    control_inputs = {"jaw_open": ["jaw.open"], "jaw_side": ["jaw.side"], "jaw_forward": ["jaw.forward"],
+                      **{c: [f"poser.{c}"] for c in LIP_CONTROLS}}
+    return FaceRig(g, CONTROLS, control_inputs, "out.points", np.asarray(mesh.points), EXPRESSIONS,
+                   metadata, mesh=mesh, curvenet=net, binding=binding, frame=frame)
+
+
+def load(path) -> FaceRig:
+    """Read a face rig written by ``FaceRig.save``."""
+    return FaceRig.load(path)

@@ -1,0 +1,336 @@
+"""The predefined face curvenet, refit onto a face from its landmarks and lip seam.
+
+Curves (right to left, in the mouth frame: x̂ toward the character's left,
+ŷ up, ẑ out of the face):
+
+- ``seam_upper`` / ``seam_lower``: the inner lip seam, from the mesh's own edges;
+- ``border_upper`` / ``border_lower``: the outer lip borders, through
+  ``upper_lip_top`` / ``lower_lip_bottom``, meeting the seam at the corners;
+- ``extent``: a loop at the mouth's extent;
+- ``anchor``: an outer loop in skin that mouth and jaw poses leave at rest;
+- ``spoke_*``: radial curves joining seam, border, extent and anchor;
+- ``jaw_line``: along the lower face through the chin;
+- ``bag_upper`` / ``bag_lower``: into the mouth bag, where the mesh has one.
+
+Maps: ``u`` (0 right corner → 1 left), ``v`` (1 upper lip → 0 lower),
+``radial`` (0 on the seam, 1 at the extent, 2 at the anchor), ``depth``
+(0 on the face surface, 1 at the back of the mouth bag). A few points carry
+hand-set values; the rest are auto-smooth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from facerig.curvenet import Curvenet
+from facerig.errors import RigError
+from facerig.mesh import PolyMesh
+
+from .seam import LipSeam, _edge_graph, landmark_vertices
+
+MAPS = ("u", "v", "radial", "depth")
+#: Seam fractions (−1 right corner … 1 left corner) where spokes start.
+SPOKE_FRACTIONS = (-0.5, 0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class MouthFrame:
+    """The mouth's frame: centre, axes, half width and landmark heights (all in mesh units)."""
+
+    centre: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    half_width: float
+    lip_top: float
+    lip_bottom: float
+    nose: float
+    chin: float
+
+    def to_local(self, p: np.ndarray) -> np.ndarray:
+        """World → mouth-frame coordinates."""
+        return (np.asarray(p) - self.centre) @ np.stack([self.x, self.y, self.z], 1)
+
+    def to_world(self, q: np.ndarray) -> np.ndarray:
+        """Mouth-frame → world coordinates."""
+        return self.centre + np.asarray(q) @ np.stack([self.x, self.y, self.z])
+
+    def to_json(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "MouthFrame":
+        return cls(**{k: (np.asarray(v, float) if isinstance(v, list) else float(v)) for k, v in d.items()})
+
+
+def mouth_frame(landmarks: dict) -> MouthFrame:
+    """The mouth frame from the landmarks (corners, lip top/bottom, nose tip, chin)."""
+    need = ("mouth_corner_l", "mouth_corner_r", "upper_lip_top", "lower_lip_bottom", "nose_tip", "chin")
+    for k in need:
+        if k not in landmarks:
+            raise RigError(f"landmark '{k}' is missing; needed: {', '.join(need)}")
+    L = {k: np.asarray(landmarks[k], float) for k in need}
+    c = 0.5 * (L["mouth_corner_l"] + L["mouth_corner_r"])
+    x = L["mouth_corner_l"] - L["mouth_corner_r"]
+    a = 0.5 * np.linalg.norm(x)
+    if a <= 0:
+        raise RigError("the mouth corners coincide")
+    x = x / (2 * a)
+    y = L["upper_lip_top"] - L["lower_lip_bottom"]
+    y = y - (y @ x) * x
+    if np.linalg.norm(y) < 1e-9 * a:
+        raise RigError("upper_lip_top and lower_lip_bottom do not span the mouth's height")
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    h = lambda k: float((L[k] - c) @ y)  # noqa: E731
+    frame = MouthFrame(c, x, y, z, a, h("upper_lip_top"), -h("lower_lip_bottom"), h("nose_tip"), -h("chin"))
+    if not (frame.nose > frame.lip_top > 0 and frame.chin > frame.lip_bottom > 0):
+        raise RigError("landmarks out of order: expected nose tip above the upper lip top, "
+                       "and the chin below the lower lip bottom")
+    return frame
+
+
+class _FrontSurface:
+    """Finds the front-most mesh point under a mouth-frame (x, y) position."""
+
+    def __init__(self, mesh: PolyMesh, frame: MouthFrame, component: int):
+        ids = np.flatnonzero(mesh.components == component)
+        self.ids = ids
+        self.local = frame.to_local(mesh.points[ids])
+        self.tree = cKDTree(self.local[:, :2])
+        self.radius = 1.5 * mesh.mean_edge_length()
+
+    def vertex(self, xy) -> int:
+        xy = np.asarray(xy, float)
+        near = self.tree.query_ball_point(xy, self.radius)
+        if not near:
+            _, k = self.tree.query(xy)
+            near = [int(k)]
+        near = np.asarray(near)
+        return int(self.ids[near[np.argmax(self.local[near, 2])]])
+
+
+def _resample_path(mesh: PolyMesh, path: np.ndarray, count: int) -> np.ndarray:
+    """``count`` vertices of an edge path, evenly spaced by arc length (ends kept)."""
+    P = mesh.points[path]
+    arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    picks = np.searchsorted(arc, np.linspace(0, arc[-1], count))
+    picks = np.clip(picks, 0, len(path) - 1)
+    picks[0], picks[-1] = 0, len(path) - 1
+    picks = np.unique(picks)
+    if len(picks) < 3:
+        raise RigError("the lip seam is too short to refit the template (under 3 points)")
+    return path[picks]
+
+
+def _mouth_bag(mesh: PolyMesh, frame: MouthFrame, seam: LipSeam, component: int):
+    """Deepest point of the mouth bag and the paths to it from the seam centres (or None)."""
+    local = frame.to_local(mesh.points)
+    a = frame.half_width
+    inside = ((mesh.components == component) & (local[:, 2] < 0.0) & (np.abs(local[:, 0]) < 1.3 * a)
+              & (local[:, 1] < 0.5 * (frame.lip_top + frame.nose))
+              & (local[:, 1] > -0.5 * (frame.lip_bottom + frame.chin)))
+    if not inside.any():
+        return None
+    allowed = inside.copy()
+    allowed[seam.upper] = True
+    allowed[seam.lower] = True
+    # Walk only through the mouth interior.
+    mask = sp.diags(allowed.astype(float))
+    G = (mask @ _edge_graph(mesh) @ mask).tocsr()
+    G.eliminate_zeros()
+    starts = [seam.upper[len(seam.upper) // 2], seam.lower[len(seam.lower) // 2]]
+    dist, pred = dijkstra(G, indices=starts, return_predecessors=True)
+    reach = np.isfinite(dist).all(axis=0) & inside
+    if not reach.any():
+        return None
+    ids = np.flatnonzero(reach)
+    back = int(ids[np.argmin(local[ids, 2])])
+    if local[back, 2] > -1.0 * a:
+        return None
+    paths = []
+    for k in range(2):
+        p = [back]
+        while p[-1] != starts[k]:
+            p.append(int(pred[k, p[-1]]))
+        paths.append(np.array(p[::-1]))
+    return back, paths
+
+
+def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
+                   seam_points: int = 9) -> tuple[Curvenet, MouthFrame]:
+    """Refit the predefined face curvenet onto a face.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The face (mouth opened, see :func:`rigs.face.seam.open_mouth`).
+    landmarks : dict
+    seam : LipSeam
+        The mesh's inner lip seam.
+    seam_points : int
+        Control points on each seam arc (corners included).
+
+    Returns
+    -------
+    curvenet : Curvenet
+        With the curves and the four maps of the module docstring.
+    frame : MouthFrame
+    """
+    frame = mouth_frame(landmarks)
+    lv = landmark_vertices(mesh, landmarks, names=("mouth_corner_l", "mouth_corner_r", "chin"))
+    comp = int(mesh.components[seam.upper[0]])
+    front = _FrontSurface(mesh, frame, comp)
+    a = frame.half_width
+    net = Curvenet(mesh)
+    add_v = lambda v: net.add_point(vertex=int(v))  # noqa: E731
+
+    def at(x, y):
+        # Root at the front surface under (x, y): start level with the front-most
+        # nearby point, then project, so nearby targets stay distinct points.
+        z = frame.to_local(mesh.points[front.vertex((x, y))])[2]
+        return net.add_point(position=frame.to_world([x, y, z]))
+
+    up = _resample_path(mesh, seam.upper, seam_points)
+    lo = _resample_path(mesh, seam.lower, seam_points)
+    r_corner, l_corner = add_v(up[0]), add_v(up[-1])
+    seam_u = [r_corner] + [add_v(v) for v in up[1:-1]] + [l_corner]
+    seam_l = [r_corner] + [add_v(v) for v in lo[1:-1]] + [l_corner]
+    net.add_curve(seam_u, name="seam_upper")
+    net.add_curve(seam_l, name="seam_lower")
+
+    # Lip borders: the seam pushed outward to the lip top/bottom, tapering to the corners.
+    def border(seam_ids, sign, height):
+        ids = [seam_ids[0]]
+        for pid in seam_ids[1:-1]:
+            q = frame.to_local(net.rest_positions[pid])
+            f = np.clip(q[0] / a, -1, 1)
+            ids.append(at(q[0], q[1] + sign * height * (1 - f * f) ** 0.6))
+        return ids + [seam_ids[-1]]
+
+    seam_h_up = frame.to_local(net.rest_positions[seam_u[len(seam_u) // 2]])[1]
+    seam_h_lo = frame.to_local(net.rest_positions[seam_l[len(seam_l) // 2]])[1]
+    bord_u = border(seam_u, +1, frame.lip_top - seam_h_up)
+    bord_l = border(seam_l, -1, frame.lip_bottom + seam_h_lo)
+    net.add_curve(bord_u, name="border_upper")
+    net.add_curve(bord_l, name="border_lower")
+
+    # Extent and anchor loops, as ellipses around the mouth; spokes at fixed angles.
+    top_e = frame.lip_top + 0.45 * (frame.nose - frame.lip_top)
+    bot_e = frame.lip_bottom + 0.55 * (frame.chin - frame.lip_bottom)
+    top_a = frame.lip_top + 0.8 * (frame.nose - frame.lip_top)
+    bot_a = frame.chin + 0.7 * (frame.chin - frame.lip_bottom)
+    fr = np.asarray(SPOKE_FRACTIONS)
+    upper_angles = np.arccos(np.clip(fr, -1, 1))           # (0, π): left → right over the top
+    # Counter-clockwise from the right corner (angle π): over the top to the left corner (0), back under.
+    spoke_angles = np.concatenate([[np.pi], np.sort(upper_angles)[::-1], [0.0], -np.sort(upper_angles)])
+
+    def ellipse(t, rx, top, bot):
+        return rx * np.cos(t), (top if np.sin(t) >= 0 else bot) * np.sin(t)
+
+    def loop(rx, top, bot, extra):
+        # Loop points at the spoke angles, plus `extra` between each pair.
+        ts = []
+        ring = list(spoke_angles) + [spoke_angles[0] - 2 * np.pi]
+        for t0, t1 in zip(ring[:-1], ring[1:]):
+            ts += list(np.linspace(t0, t1, extra + 2)[:-1])
+        ids = [at(*ellipse(t, rx, top, bot)) for t in ts]
+        keyed = ids[:: extra + 1]
+        return ids, keyed, np.array(ts)
+
+    ext_ids, ext_key, ext_t = loop(1.55 * a, top_e, bot_e, 1)
+    anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 2)
+    net.add_curve(ext_ids, closed=True, name="extent")
+    net.add_curve(anc_ids, closed=True, name="anchor")
+
+    n_up = len(fr)
+    # Spoke k starts at: right corner, upper seam points (right→left), left corner, lower (left→right).
+    def seam_at(ids, f):
+        X = net.rest_positions[ids]
+        q = frame.to_local(X)[:, 0] / a
+        k = 1 + int(np.argmin(np.abs(q[1:-1] - f)))
+        return k
+
+    starts, borders = [r_corner], [None]
+    for f in np.sort(fr):            # right (−) → left (+) over the top: angle decreasing
+        k = seam_at(seam_u, f)
+        starts.append(seam_u[k])
+        borders.append(bord_u[k])
+    starts.append(l_corner)
+    borders.append(None)
+    for f in np.sort(fr)[::-1]:      # left → right under the bottom
+        k = seam_at(seam_l, f)
+        starts.append(seam_l[k])
+        borders.append(bord_l[k])
+    chin_pt = add_v(lv["chin"])
+    chin_spoke = 2 + n_up + n_up // 2  # the lower spoke at fraction 0
+    for k, (s, b, e, an) in enumerate(zip(starts, borders, ext_key, anc_key)):
+        chain = [s] + ([b] if b is not None else []) + [e]
+        if k == chin_spoke and 0.0 in fr:
+            chain.append(chin_pt)
+        chain.append(an)
+        net.add_curve(chain, name=f"spoke{k}")
+
+    # Jaw line: from the anchor loop's lower right, through the chin, to its lower left.
+    q_r = -np.pi * 0.82
+    q_l = -np.pi * 0.18
+    jr = at(*ellipse(q_r, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
+    jl = at(*ellipse(q_l, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
+    net.add_curve([jr, chin_pt, jl], name="jaw_line")
+
+    bag = _mouth_bag(mesh, frame, seam, comp)
+    back = None
+    if bag is not None:
+        back_v, paths = bag
+        back = add_v(back_v)
+        for name, path, start in (("bag_upper", paths[0], seam_u[len(seam_u) // 2]),
+                                  ("bag_lower", paths[1], seam_l[len(seam_l) // 2])):
+            mid = _resample_path(mesh, path, 5)[1:-1] if len(path) >= 5 else path[1:-1]
+            net.add_curve([start] + [add_v(v) for v in mid] + [back], name=name)
+
+    _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back)
+    return net, frame
+
+
+def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back):
+    """Hand-set the few values of the four maps; everything else stays auto-smooth."""
+    r, l = seam_u[0], seam_u[-1]
+    uc, lc = seam_u[len(seam_u) // 2], seam_l[len(seam_l) // 2]
+    for name in MAPS:
+        net.add_map(name)
+    # u: corners and lip centres, and the loops by angle.
+    net.set_weight("u", r, 0.0)
+    net.set_weight("u", l, 1.0)
+    net.set_weight("u", uc, 0.5)
+    net.set_weight("u", lc, 0.5)
+    for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
+        for pid, t in zip(ids, ts):
+            net.set_weight("u", pid, 0.5 + 0.5 * np.cos(t))
+    # v: 1 on the upper lip, 0 on the lower, ½ at the corners.
+    net.set_weight("v", r, 0.5)
+    net.set_weight("v", l, 0.5)
+    for pid in seam_u[1:-1]:
+        net.set_weight("v", pid, 1.0)
+    for pid in seam_l[1:-1]:
+        net.set_weight("v", pid, 0.0)
+    for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
+        for pid, t in zip(ids, ts):
+            if abs(np.sin(t)) > 0.5:
+                net.set_weight("v", pid, 1.0 if np.sin(t) > 0 else 0.0)
+    # radial: 0 on the seam, 1 at the extent, 2 at the anchor (beyond the mouth's reach).
+    for pid in set(seam_u) | set(seam_l):
+        net.set_weight("radial", pid, 0.0)
+    for pid in ext_ids:
+        net.set_weight("radial", pid, 1.0)
+    for pid in anc_ids:
+        net.set_weight("radial", pid, 2.0)
+    # depth: 0 on the face surface, 1 at the back of the mouth bag.
+    for pid in set(seam_u) | set(seam_l) | set(anc_ids):
+        net.set_weight("depth", pid, 0.0)
+    if back is not None:
+        net.set_weight("depth", back, 1.0)
