@@ -314,7 +314,11 @@ class FaceRig(Rig):
         net = Curvenet.from_json(self.curvenet.to_json(), mesh)
         lm = {k: mesh.points[v].tolist() for k, v in self.metadata["landmark_vertices"].items()}
         from .template import mouth_frame
-        return assemble(mesh, net, mouth_frame(lm), dict(self.metadata))
+        rig = assemble(mesh, net, mouth_frame(lm), dict(self.metadata),
+                       kappa=self.binding.kappa, density=self.binding.density)
+        for name in (*NET_REMAPS, "gate"):
+            rig.set_remap(name, self.remap(name))
+        return rig
 
     # -- files --------------------------------------------------------------
 

@@ -119,8 +119,8 @@ def _resample_path(mesh: PolyMesh, path: np.ndarray, count: int) -> np.ndarray:
     """``count`` vertices of an edge path, evenly spaced by arc length (ends kept)."""
     P = mesh.points[path]
     arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
-    picks = np.searchsorted(arc, np.linspace(0, arc[-1], count))
-    picks = np.clip(picks, 0, len(path) - 1)
+    # Nearest path point to each target arc length (symmetric paths give symmetric picks).
+    picks = np.abs(arc[None, :] - np.linspace(0, arc[-1], count)[:, None]).argmin(axis=1)
     picks[0], picks[-1] = 0, len(path) - 1
     picks = np.unique(picks)
     if len(picks) < 3:
@@ -150,7 +150,10 @@ def _mouth_bag(mesh: PolyMesh, frame: MouthFrame, seam: LipSeam, component: int)
     if not reach.any():
         return None
     ids = np.flatnonzero(reach)
-    back = int(ids[np.argmin(local[ids, 2])])
+    # The deepest region is often flat: take its point nearest the mid-plane, so a
+    # symmetric face gets a symmetric net.
+    deep = ids[local[ids, 2] <= local[ids, 2].min() + 0.05 * a]
+    back = int(deep[np.argmin(np.abs(local[deep, 0]))])
     if local[back, 2] > -1.0 * a:
         return None
     paths = []
@@ -221,9 +224,9 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     net.add_curve(bord_l, name="border_lower")
 
     # Extent and anchor loops, as ellipses around the mouth; spokes at fixed angles.
-    top_e = frame.lip_top + 0.45 * (frame.nose - frame.lip_top)
+    top_e = frame.lip_top + 0.3 * (frame.nose - frame.lip_top)
     bot_e = frame.lip_bottom + 0.55 * (frame.chin - frame.lip_bottom)
-    top_a = frame.lip_top + 0.8 * (frame.nose - frame.lip_top)
+    top_a = frame.lip_top + 0.55 * (frame.nose - frame.lip_top)
     bot_a = frame.chin + 0.7 * (frame.chin - frame.lip_bottom)
     fr = np.asarray(SPOKE_FRACTIONS)
     upper_angles = np.arccos(np.clip(fr, -1, 1))           # (0, π): left → right over the top
@@ -291,7 +294,10 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         for name, path, start in (("bag_upper", paths[0], seam_u[len(seam_u) // 2]),
                                   ("bag_lower", paths[1], seam_l[len(seam_l) // 2])):
             mid = _resample_path(mesh, path, 5)[1:-1] if len(path) >= 5 else path[1:-1]
-            net.add_curve([start] + [add_v(v) for v in mid] + [back], name=name)
+            # On the mid-plane, so the bag curves of a symmetric face are symmetric.
+            q = frame.to_local(mesh.points[mid]) * [0.0, 1.0, 1.0]
+            inner = [net.add_point(position=frame.to_world(p)) for p in q]
+            net.add_curve([start] + inner + [back], name=name)
 
     _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back)
     return net, frame

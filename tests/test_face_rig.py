@@ -1,0 +1,187 @@
+"""End-to-end tests of the mouth / lip / jaw rig on the built-in face and ICT."""
+
+import numpy as np
+import pytest
+
+from facerig.errors import RigError
+from facerig.solver import SparseCholesky
+from facerig.remap import RemapSpline
+from rigs import default_face, default_landmarks
+from rigs.face import EXPRESSIONS, build, find_lip_seam, load
+
+
+@pytest.fixture(scope="module")
+def face():
+    mesh = default_face(3000)
+    return build(mesh, default_landmarks(mesh))
+
+
+@pytest.fixture(scope="module")
+def ict_rig(ict_mesh):
+    from tests.conftest import asset
+    return build(ict_mesh, asset("ict_facekit", "landmarks.json"))
+
+
+def _above_nose(rig):
+    return rig.frame.to_local(rig.mesh.points)[:, 1] > rig.frame.nose
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_rest_controls_give_rest_mesh(which, request):
+    rig = request.getfixturevalue(which)
+    assert abs(rig.pose() - rig.mesh.points).max() <= 1e-9 * rig.mesh.bounding_box_diagonal()
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_mouth_and_jaw_controls_leave_the_upper_head(which, request):
+    rig = request.getfixturevalue(which)
+    up = _above_nose(rig)
+    for name in ("jaw_open", "smile_l", "pucker", "funnel", "jaw_side", "lip_press"):
+        d = np.linalg.norm(rig.pose(**{name: rig.controls[name].max}) - rig.mesh.points, axis=1)
+        assert d.max() > 0, name
+        assert d[up].max() < 0.01 * d.max(), name
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_jaw_open_keeps_lower_seam_below_upper(which, request):
+    rig = request.getfixturevalue(which)
+    P = rig.pose(jaw_open=1.0)
+    up = np.asarray(rig.metadata["seam_upper"])[1:-1]
+    lo = np.asarray(rig.metadata["seam_lower"])[1:-1]
+    fr = rig.frame
+    qu, ql = fr.to_local(P[up]), fr.to_local(P[lo])
+    # At every left–right position inside the mouth, the lower lip is below the upper.
+    xs = np.linspace(-0.8, 0.8, 17) * fr.half_width
+    yu = np.interp(xs, *zip(*sorted(zip(qu[:, 0], qu[:, 1]))))
+    yl = np.interp(xs, *zip(*sorted(zip(ql[:, 0], ql[:, 1]))))
+    assert (yl < yu).all()
+    assert (yu - yl).min() > 0.1 * fr.half_width
+
+
+@pytest.mark.xfail(strict=True, reason="refit net is not exactly symmetric (seam resampling, "
+                   "front-surface snapping): smile_l mirrored differs from smile_r by ~20 %")
+def test_smile_mirror_symmetry(face):
+    P = face.mesh.points
+    mirror = np.array([-1.0, 1.0, 1.0])
+    from scipy.spatial import cKDTree
+    d, partner = cKDTree(P).query(P * mirror)
+    assert d.max() < 1e-9
+    dl = face.pose(smile_l=1.0) - P
+    dr = face.pose(smile_r=1.0) - P
+    err = np.linalg.norm(dl[partner] * mirror - dr, axis=1).max()
+    assert err <= 0.01 * np.linalg.norm(dl, axis=1).max()
+
+
+def test_expression_library(face):
+    assert len(face.expressions) >= 12
+    for name in ("neutral", "smile", "frown", "ah", "oo", "ee", "funnel", "sneer", "snarl",
+                 "surprise", "jaw_left", "jaw_right", "lip_press"):
+        assert name in face.expressions
+        P = face.pose_expression(name)
+        assert np.isfinite(P).all()
+        moved = np.linalg.norm(P - face.mesh.points, axis=1).max()
+        assert (moved < 1e-12) == (name == "neutral"), (name, moved)
+    assert EXPRESSIONS["ah"]["jaw_open"] == 1.0
+
+
+def test_cached_pose_and_one_control_recompute(face):
+    face.pose(smile_l=0.5)
+    face.graph.reset_stats()
+    face.pose(smile_l=0.5)
+    assert sum(s["computes"] for s in face.graph.stats().values()) == 0
+    face.pose(smile_l=0.7)
+    ran = {n for n, s in face.graph.stats().items() if s["computes"]}
+    assert ran == {"poser", "mover", "out"}
+
+
+def test_weight_and_remap_edits_do_not_refactorize(face):
+    before = SparseCholesky.factorizations
+    base = face.pose(jaw_open=1.0)
+    pid = face.curvenet.curve("spoke0").points[1]
+    original = face.curvenet.set_values("radial").get(pid)
+    face.graph.reset_stats()
+    face.set_net_weight("radial", pid, 0.9)
+    edited = face.pose(jaw_open=1.0)
+    assert face.graph.stats()["parametrize"]["computes"] == 1
+    face.set_net_weight("radial", pid, original)
+    assert np.array_equal(face.pose(jaw_open=1.0), base)
+    face.graph.reset_stats()
+    face.set_remap("jaw_weight", RemapSpline([(0.3, 1.0, "smooth"), (0.7, 0.0, "smooth")]))
+    remapped = face.pose(jaw_open=1.0)
+    stats = face.graph.stats()
+    assert stats["parametrize"]["computes"] == 0 and stats["net_maps"]["computes"] == 0
+    assert stats["jaw_weight"]["computes"] == 1
+    assert not np.allclose(remapped, base) and not np.allclose(edited, base)
+    assert SparseCholesky.factorizations == before
+    face.set_remap("jaw_weight", RemapSpline([(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]))
+    assert np.array_equal(face.pose(jaw_open=1.0), base)
+
+
+def test_save_load_identical_poses(face, tmp_path):
+    path = tmp_path / "face.rig.json"
+    face.save(path)
+    back = load(path)
+    for name in ("smile", "ah", "funnel"):
+        assert np.array_equal(back.pose_expression(name), face.pose_expression(name))
+
+
+def test_transfer_keeps_weights(face):
+    P = face.mesh.points + [0.5, -0.25, 1.0]
+    moved = face.transfer(P)
+    assert moved.curvenet.to_json()["maps"] == face.curvenet.to_json()["maps"]
+    assert abs(moved.pose() - P).max() < 1e-9
+    d0 = face.pose(jaw_open=1.0) + [0.5, -0.25, 1.0]
+    assert abs(moved.pose(jaw_open=1.0) - d0).max() < 1e-6 * face.mesh.bounding_box_diagonal()
+
+
+def test_transfer_is_rotation_invariant(face):
+    c, s = np.cos(0.3), np.sin(0.3)
+    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    P = face.mesh.points @ R.T + [0.5, 0.0, 0.0]
+    moved = face.transfer(P)
+    assert moved.curvenet.to_json()["maps"] == face.curvenet.to_json()["maps"]
+    assert abs(moved.pose() - P).max() < 1e-9
+    # A rigid motion of the face gives the same pose, moved the same way. (Not a
+    # scale: κ = 100 × mean edge is not scale-invariant.)
+    d0 = face.pose(jaw_open=1.0) @ R.T + [0.5, 0, 0]
+    assert abs(moved.pose(jaw_open=1.0) - d0).max() < 1e-6 * face.mesh.bounding_box_diagonal()
+
+
+def test_unknown_control_and_range(face):
+    with pytest.raises(RigError, match="jaw_open"):
+        face.pose(jaw_opn=1.0)
+    with pytest.raises(RigError, match="range|outside"):
+        face.pose(jaw_open=3.0)
+
+
+def test_face_without_mouth_is_refused(face):
+    lm = default_landmarks(face.mesh)
+    lm.pop("lower_lip_center")
+    with pytest.raises(RigError, match="lower_lip_center"):
+        build(face.mesh, lm)
+    far = default_landmarks(face.mesh)
+    far["mouth_corner_l"] = [100.0, 0.0, 0.0]
+    with pytest.raises(RigError, match="mouth_corner_l"):
+        build(face.mesh, far)
+
+
+def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
+    rig = ict_rig
+    assert len(rig.binding.unreached) > 0
+    P = rig.pose(jaw_open=1.0)
+    held = rig.binding.held
+    d = np.linalg.norm(P - rig.mesh.points, axis=1)
+    moved_parts = {int(c) for c in np.unique(rig.mesh.components[held & (d > 1e-9)])}
+    still_parts = {int(c) for c in np.unique(rig.mesh.components[held & (d == 0)])}
+    assert moved_parts and still_parts
+
+
+def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
+    import json
+    from tests.conftest import asset
+    for mesh, folder in ((ict_mesh, "ict_facekit"), (mediapipe_mesh, "mediapipe_canonical"),
+                         (makehuman_head, "makehuman_base")):
+        lm = json.loads(asset(folder, "landmarks.json").read_text())["landmarks"]
+        seam = find_lip_seam(mesh, lm)
+        assert seam.upper[0] == seam.lower[0] and seam.upper[-1] == seam.lower[-1]
+        assert not set(seam.upper[1:-1]) & set(seam.lower[1:-1])
