@@ -1,10 +1,16 @@
 """Reading and writing meshes, and writing files atomically.
 
-Meshes are read from OBJ, PLY and OFF through pymeshlab, and from USD
-(``.usda``, ``.usdc``, ``.usd``) through ``pxr``. OBJ, PLY and OFF are
-written here with numpy, so polygons are kept as they are (pymeshlab's
-``Mesh`` constructor only takes triangles); USD goes through
-:mod:`facerig.usd`.
+Reading: PLY through pymeshlab, checked against the file's own point, face
+and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
+file's corner order) cross-checked against pymeshlab's points; OFF by numpy
+alone, since pymeshlab's OFF loader scrambles polygons of five or more
+corners; USD (``.usda``, ``.usdc``, ``.usd``) through ``pxr``
+(:mod:`facerig.usd`). pymeshlab is never left to drop or merge points
+silently: unused and coincident points are kept, in the file's order.
+
+Writing: OBJ, PLY and OFF are written here with numpy, so polygons are kept
+as they are (pymeshlab's ``Mesh`` constructor only takes triangles); USD goes
+through :mod:`facerig.usd`.
 
 Every file facerig writes goes through :func:`atomic_write` or
 :func:`atomic_path`: the data lands in a temporary file next to the target
@@ -215,9 +221,10 @@ def read_mesh(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     """Read a polygon mesh from OBJ, PLY, OFF or USD.
 
     Points keep the file's order, including points no face uses and points
-    at the same position (neither is dropped or merged). OBJ faces keep the
-    file's corner order; PLY and OFF faces come from pymeshlab, which may
-    start a polygon at a different corner (same cycle, same orientation).
+    at the same position (neither is dropped or merged). OBJ, OFF and USD
+    faces keep the file's corner order; PLY faces come from pymeshlab, which
+    may start a polygon at another corner (same cycle, same orientation).
+    OBJ texture and normal indices (``f v/vt/vn``) are ignored.
 
     Parameters
     ----------
@@ -254,7 +261,7 @@ def read_mesh(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
         return _read_obj(path)
     if ext == ".off":
         return _read_off(path)
-    return _read_pymeshlab(path, _ply_header_counts(path))
+    return _read_ply(path)
 
 
 def _load_pymeshlab(path: Path):
@@ -284,46 +291,105 @@ def _polygons(path: Path, m) -> tuple[np.ndarray, np.ndarray]:
     return counts, np.concatenate(polys).astype(np.int64)
 
 
-def _read_pymeshlab(path: Path, expected: tuple[int, int]) -> PolyMesh:
-    """Read through pymeshlab (PLY), checked against the header's counts."""
-    n_points, n_faces = expected
+def _read_ply(path: Path) -> PolyMesh:
+    """Read PLY through pymeshlab, checked against the file's own counts.
+
+    pymeshlab silently drops points with non-finite coordinates and faces
+    naming missing points, and misreads polygons of more than 255 corners;
+    the header's point and face counts and the corner total (from the file
+    size, or the ASCII face lines) catch all three.
+    """
+    n_points, n_faces, n_corners = _ply_expected(path)
     ms = _load_pymeshlab(path)
     m = ms.current_mesh()
-    # pymeshlab silently drops points with non-finite coordinates and faces
-    # naming missing points; the header's counts catch both.
     if m.vertex_number() != n_points:
         raise MeshError(
-            f"{path}: the header declares {n_points} points but {m.vertex_number()} "
-            "could be read (a truncated file, a non-finite coordinate, or a bad face?)"
+            f"{path}: the header declares {n_points} points but pymeshlab read {m.vertex_number()} "
+            "(a truncated file, or a non-finite coordinate?)"
         )
     counts, indices = _polygons(path, m)
     if len(counts) != n_faces:
         raise MeshError(
-            f"{path}: the header declares {n_faces} faces but {len(counts)} could be "
-            "read (a face naming a missing point, or a degenerate face?)"
+            f"{path}: the header declares {n_faces} faces but pymeshlab read {len(counts)} "
+            "(a face naming a missing point, or a degenerate face?)"
+        )
+    if n_corners is not None and int(counts.sum()) != n_corners:
+        raise MeshError(
+            f"{path}: the faces have {n_corners} corners but pymeshlab read {int(counts.sum())} "
+            "(it misreads polygons of more than 255 corners)"
         )
     return PolyMesh(m.vertex_matrix(), counts, indices)
 
 
-def _ply_header_counts(path: Path) -> tuple[int, int]:
+_PLY_SIZES = {b"char": 1, b"uchar": 1, b"int8": 1, b"uint8": 1, b"short": 2, b"ushort": 2,
+              b"int16": 2, b"uint16": 2, b"int": 4, b"uint": 4, b"int32": 4, b"uint32": 4,
+              b"float": 4, b"float32": 4, b"double": 8, b"float64": 8}
+
+
+def _ply_expected(path: Path) -> tuple[int, int, int | None]:
+    """Points, faces and (where the layout allows) corners, from the PLY header."""
     with open(path, "rb") as f:
         if f.readline().strip() != b"ply":
             raise MeshError(f"{path}, line 1: not a PLY file (no 'ply' magic)")
-        counts = {}
+        fmt = None
+        elements: list[list] = []  # [name, count, scalar bytes, list props [(count, index) sizes]]
         for lineno in range(2, 10_000):
             line = f.readline()
             if not line:
                 break
             words = line.split()
-            if words[:1] == [b"end_header"]:
-                if b"vertex" not in counts:
-                    raise MeshError(f"{path}: the PLY header has no vertex element")
-                return counts[b"vertex"], counts.get(b"face", 0)
-            if words[:1] == [b"element"]:
+            if words[:1] == [b"format"] and len(words) >= 2:
+                fmt = words[1]
+            elif words[:1] == [b"element"]:
                 if len(words) != 3 or not words[2].isdigit():
                     raise MeshError(f"{path}, line {lineno}: malformed element line {line!r}")
-                counts[words[1]] = int(words[2])
-    raise MeshError(f"{path}: the PLY header has no end_header")
+                elements.append([words[1], int(words[2]), 0, []])
+            elif words[:1] == [b"property"] and elements:
+                is_list = words[1:2] == [b"list"]
+                sizes = [_PLY_SIZES.get(w) for w in words[1 + is_list:-1]]
+                if None in sizes or len(sizes) != 1 + is_list:
+                    raise MeshError(f"{path}, line {lineno}: malformed property line {line!r}")
+                if is_list:
+                    elements[-1][3].append((sizes[0], sizes[1]))
+                else:
+                    elements[-1][2] += sizes[0]
+            elif words[:1] == [b"end_header"]:
+                break
+        else:
+            raise MeshError(f"{path}: the PLY header has no end_header")
+        header_len = f.tell()
+    if not line:
+        raise MeshError(f"{path}: the PLY header has no end_header")
+    by_name = {e[0]: e for e in elements}
+    if b"vertex" not in by_name:
+        raise MeshError(f"{path}: the PLY header has no vertex element")
+    n_points = by_name[b"vertex"][1]
+    face = by_name.get(b"face")
+    n_faces = face[1] if face else 0
+    corners = None
+    # The corner total is cheap to know only when the face element is the one
+    # element with a list, and that list is its only one.
+    lists_elsewhere = any(e[3] for e in elements if e is not face)
+    if face and len(face[3]) == 1 and not lists_elsewhere:
+        if fmt in (b"binary_little_endian", b"binary_big_endian"):
+            fixed = sum(e[1] * e[2] for e in elements) + n_faces * face[3][0][0]
+            rest = path.stat().st_size - header_len - fixed
+            isize = face[3][0][1]
+            if rest < 0 or rest % isize:
+                raise MeshError(f"{path}: the file size does not match its PLY header (truncated?)")
+            corners = rest // isize
+        elif fmt == b"ascii" and face[2] == 0:
+            before = sum(e[1] for e in elements[:elements.index(face)])
+            with open(path, "rb") as f:
+                f.seek(header_len)
+                rows = f.read().splitlines()[before:before + n_faces]
+            if len(rows) < n_faces:
+                raise MeshError(f"{path}: truncated: fewer face lines than the header's {n_faces}")
+            try:
+                corners = sum(int(r.split(None, 1)[0]) for r in rows)
+            except (ValueError, IndexError):
+                raise MeshError(f"{path}: unreadable face lines") from None
+    return n_points, n_faces, corners
 
 
 def _read_off(path: Path) -> PolyMesh:

@@ -116,19 +116,24 @@ def _extent(p: np.ndarray) -> Vt.Vec3fArray:
     return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)]))
 
 
-def _write_stage(path, mesh: PolyMesh, frames: np.ndarray, *, animated: bool, primvars, curves,
+def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curves,
                  curve_width, fps, meters_per_unit, start_frame, name) -> None:
     """The one USD writer behind :func:`write_mesh_usd` and :func:`write_animation`."""
     path = Path(path)
     _check_usd_path(path)
-    _check_name(name, "prim name")
-    if not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
-        raise MeshError(f"metersPerUnit must be positive, got {meters_per_unit}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise MeshError(f"fps must be positive, got {fps}")
-    maps = _primvar_arrays(mesh, primvars)
-    if curves is not None:
-        curve_counts, curve_pts = _curve_arrays(curves, len(frames))
+    try:
+        _check_name(name, "prim name")
+        if not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
+            raise MeshError(f"metersPerUnit must be positive, got {meters_per_unit}")
+        if not (np.isfinite(fps) and fps > 0):
+            raise MeshError(f"fps must be positive, got {fps}")
+        frames = _frames_array(mesh, frames)
+        maps = _primvar_arrays(mesh, primvars)
+        if curves is not None:
+            curve_counts, curve_pts = _curve_arrays(curves, len(frames))
+    except (MeshError, CurvenetError) as e:
+        # Name the file being written, as every facerig error names its file.
+        raise type(e)(f"{path}: {e}") from None
 
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -220,8 +225,12 @@ def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
     -------
     >>> write_mesh_usd("neutral.usdc", mesh, primvars={"u": u})  # doctest: +SKIP
     """
-    frames = _frames_array(mesh, [mesh.points if points is None else points])
-    _write_stage(path, mesh, frames, animated=False, primvars=primvars, curves=None, curve_width=None,
+    if points is not None:
+        try:
+            mesh = mesh.with_points(points)
+        except MeshError as e:
+            raise MeshError(f"{path}: {e}") from None
+    _write_stage(path, mesh, [mesh.points], animated=False, primvars=primvars, curves=None, curve_width=None,
                  fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name)
 
 
@@ -269,7 +278,6 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
     -------
     >>> write_animation("smile.usdc", mesh, [mesh.points, posed], fps=24)  # doctest: +SKIP
     """
-    frames = _frames_array(mesh, frames)
     _write_stage(path, mesh, frames, animated=True, primvars=primvars, curves=curves,
                  curve_width=curve_width, fps=fps, meters_per_unit=meters_per_unit,
                  start_frame=int(start_frame), name=name)

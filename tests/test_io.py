@@ -216,7 +216,7 @@ def test_write_points_override(tmp_path, mixed, ext):
 @pytest.mark.parametrize("ext", [".obj", ".ply", ".off", ".usda"])
 def test_write_points_bad_shape(tmp_path, mixed, ext):
     path = tmp_path / f"m{ext}"
-    with pytest.raises(MeshError, match=r"\(12, 3\)"):
+    with pytest.raises(MeshError, match=rf"m\{ext}: expected points of shape \(12, 3\)"):
         io.write_mesh(path, mixed, points=np.zeros((5, 3)))
     assert listing(tmp_path) == []
 
@@ -226,17 +226,43 @@ def test_write_unknown_extension(tmp_path, mixed):
         io.write_mesh(tmp_path / "m.stl", mixed)
 
 
-def test_large_ngon_count_in_ply(tmp_path):
-    # More than 255 corners needs an int list count in PLY.
+def test_large_ngon_in_ply(tmp_path):
+    # More than 255 corners needs an int list count. The file is valid PLY,
+    # but pymeshlab misreads it (it keeps the count modulo 256): read_mesh
+    # must say so rather than return a wrong polygon.
     n = 300
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     m = PolyMesh(np.c_[np.cos(t), np.sin(t), np.zeros(n)], [n], np.arange(n))
     path = tmp_path / "big.ply"
     io.write_mesh(path, m)
     assert b"property list int int vertex_indices" in path.read_bytes()[:400]
-    # pymeshlab cannot rebuild this polygon; the header is still correct.
-    with open(path, "rb") as f:
-        assert b"element face 1\n" in f.read(400)
+    with pytest.raises(MeshError, match="the faces have 300 corners but pymeshlab read 44"):
+        io.read_mesh(path)
+
+
+def test_ascii_ply_with_polygons(tmp_path):
+    text = ("ply\nformat ascii 1.0\ncomment hand-written\nelement vertex 6\nproperty float x\n"
+            "property float y\nproperty float z\nelement face 2\n"
+            "property list uchar int vertex_indices\nend_header\n"
+            "0 0 0\n1 0 0\n2 0 0\n2 1 0\n1 1 0\n0 1 0\n4 0 1 4 5\n5 1 2 3 4 1\n")
+    # The second face repeats a corner: pymeshlab's polygonal_face_list()
+    # fails on it (std::bad_alloc), which must surface as a MeshError.
+    p = tmp_path / "m.ply"
+    p.write_text(text)
+    with pytest.raises(MeshError, match="pymeshlab cannot rebuild the polygons"):
+        io.read_mesh(p)
+    p.write_text(text.replace("5 1 2 3 4 1", "4 1 2 3 4"))
+    m = io.read_mesh(p)
+    assert m.face_counts.tolist() == [4, 4]
+    assert sorted(m.face_indices[4:].tolist()) == [1, 2, 3, 4]
+
+
+def test_binary_ply_size_mismatch(tmp_path, mixed):
+    path = tmp_path / "m.ply"
+    io.write_mesh(path, mixed)
+    path.write_bytes(path.read_bytes() + b"\x00\x01")
+    with pytest.raises(MeshError, match="file size does not match"):
+        io.read_mesh(path)
 
 
 # -- atomicity of write_mesh -------------------------------------------------

@@ -189,7 +189,7 @@ def test_read_usd_errors(tmp_path):
 
 def test_frame_shape_errors(tmp_path, mixed, frames):
     path = tmp_path / "a.usda"
-    with pytest.raises(MeshError, match=r"frame 1 has shape \(5, 3\); the mesh needs \(11, 3\)"):
+    with pytest.raises(MeshError, match=r"a\.usda: frame 1 has shape \(5, 3\); the mesh needs \(11, 3\)"):
         usd.write_animation(path, mixed, [frames[0], frames[1][:5], frames[2]])
     with pytest.raises(MeshError, match=r"\(T, 11, 3\)"):
         usd.write_animation(path, mixed, frames[0])
