@@ -1,5 +1,6 @@
 """Shared fixtures: the real meshes of ../shared/assets (skipped when absent)."""
 
+import importlib.util
 import json
 import os
 from pathlib import Path
@@ -7,7 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facerig.mesh import PolyMesh
+# usd-core bundles an older TBB; lagrange (a test reference) needs the newer one it
+# ships, so it must be loaded before anything imports pxr.
+if importlib.util.find_spec("lagrange") is not None:
+    import lagrange  # noqa: F401
+
+from facerig.mesh import PolyMesh  # noqa: E402
 
 
 def assets_dir() -> Path:
