@@ -294,10 +294,10 @@ def _polygons(path: Path, m) -> tuple[np.ndarray, np.ndarray]:
 def _read_ply(path: Path) -> PolyMesh:
     """Read PLY through pymeshlab, checked against the file's own counts.
 
-    pymeshlab silently drops points with non-finite coordinates and faces
-    naming missing points, and misreads polygons of more than 255 corners;
-    the header's point and face counts and the corner total (from the file
-    size, or the ASCII face lines) catch all three.
+    pymeshlab silently drops points with non-finite coordinates, faces
+    naming missing points and degenerate faces, and misreads polygons of
+    more than 255 corners; the header's point and face counts and the corner
+    total (from the file size, or the ASCII face lines) catch all of these.
     """
     n_points, n_faces, n_corners = _ply_expected(path)
     ms = _load_pymeshlab(path)
@@ -307,6 +307,15 @@ def _read_ply(path: Path) -> PolyMesh:
             f"{path}: the header declares {n_points} points but pymeshlab read {m.vertex_number()} "
             "(a truncated file, or a non-finite coordinate?)"
         )
+    # Check pymeshlab's triangles before asking for polygons: on a
+    # degenerate face polygonal_face_list() allocates without bound for a
+    # minute before failing.
+    if n_corners is not None and m.face_number() != n_corners - 2 * n_faces:
+        raise MeshError(
+            f"{path}: the faces have {n_corners} corners, so {n_corners - 2 * n_faces} triangles, "
+            f"but pymeshlab made {m.face_number()} (a degenerate face or one naming a missing "
+            "point, or a polygon of more than 255 corners, which pymeshlab misreads?)"
+        )
     counts, indices = _polygons(path, m)
     if len(counts) != n_faces:
         raise MeshError(
@@ -315,8 +324,7 @@ def _read_ply(path: Path) -> PolyMesh:
         )
     if n_corners is not None and int(counts.sum()) != n_corners:
         raise MeshError(
-            f"{path}: the faces have {n_corners} corners but pymeshlab read {int(counts.sum())} "
-            "(it misreads polygons of more than 255 corners)"
+            f"{path}: the faces have {n_corners} corners but pymeshlab read {int(counts.sum())}"
         )
     return PolyMesh(m.vertex_matrix(), counts, indices)
 
@@ -392,59 +400,79 @@ def _ply_expected(path: Path) -> tuple[int, int, int | None]:
     return n_points, n_faces, corners
 
 
+def _token_lines(text: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Start offset and 0-based line number of every whitespace-separated token."""
+    b = np.frombuffer(text, dtype=np.uint8)
+    space = (b == 32) | (b == 9) | (b == 13) | (b == 10) | (b == 12) | (b == 11)
+    start = ~space
+    start[1:] &= space[:-1]
+    at = np.flatnonzero(start)
+    return at, np.cumsum(b == 10)[at] - (b[at] == 10)
+
+
 def _read_off(path: Path) -> PolyMesh:
     """Parse OFF in numpy: pymeshlab's OFF loader scrambles polygons of five or
     more corners (it triangulates them with face-local indices)."""
-    lines = path.read_bytes().splitlines()
-    # Comments and blank lines carry no data; keep each data line's number.
-    data = [(i, ln.split(b"#", 1)[0].split()) for i, ln in enumerate(lines)]
-    data = [(i, w) for i, w in data if w]
-    if not data or not data[0][1][0].endswith(b"OFF"):
-        raise MeshError(f"{path}, line 1: not an OFF file (no 'OFF' magic)")
-    head = data[0][1][1:]
-    body = data[1:]
-    if len(head) < 2:
-        if not body:
-            raise MeshError(f"{path}: truncated OFF header")
-        head, body = body[0][1], body[1:]
-    try:
-        n_points, n_faces = int(head[0]), int(head[1])
-    except (ValueError, IndexError):
-        raise MeshError(f"{path}, line {data[0][0] + 1}: malformed OFF counts") from None
-    if len(body) < n_points + n_faces:
+    text = path.read_bytes()
+    if b"#" in text:
+        # Comments keep their newline, so line numbers stay right.
+        text = re.sub(rb"#[^\n]*", b"", text)
+    at, tok_line = _token_lines(text)
+    if not len(at):
+        raise MeshError(f"{path}: no data; not an OFF file")
+    magic_end = at[0] + len(text[at[0]:].split(None, 1)[0])
+    if not text[at[0]:magic_end].endswith(b"OFF"):
+        raise MeshError(f"{path}, line {tok_line[0] + 1}: not an OFF file (no 'OFF' magic)")
+    vals = _numbers(text[magic_end:], np.float64)
+    tok_line = tok_line[1:]
+    if vals is None or vals.size != tok_line.size:
+        _off_bad_token(path, text[magic_end:], tok_line)
+    # Group the numbers by line: each line's first token and its width.
+    lines, first, width = np.unique(tok_line, return_index=True, return_counts=True)
+    if len(lines) < 1 or width[0] < 2 or not (vals[:2] == np.round(vals[:2])).all():
+        raise MeshError(f"{path}: malformed OFF counts")
+    n_points, n_faces = int(vals[0]), int(vals[1])
+    vl, vf, vw = lines[1:1 + n_points], first[1:1 + n_points], width[1:1 + n_points]
+    fl, ff, fw = (x[1 + n_points:1 + n_points + n_faces] for x in (lines, first, width))
+    if len(vl) < n_points or len(fl) < n_faces:
         raise MeshError(f"{path}: truncated: the header declares {n_points} points and {n_faces} "
-                        f"faces but there are {len(body)} data lines")
-    vrows, frows = body[:n_points], body[n_points:n_points + n_faces]
-    width = np.fromiter((len(w) for _, w in vrows), dtype=np.int64, count=n_points)
-    if (width < 3).any():
-        k = int(np.flatnonzero(width < 3)[0])
-        raise MeshError(f"{path}, line {vrows[k][0] + 1}: a point needs 3 coordinates")
-    try:
-        points = np.array([w[:3] for _, w in vrows]).astype(np.float64).reshape(n_points, 3)
-    except ValueError:
-        raise MeshError(f"{path}: unreadable point coordinates") from None
+                        f"faces but there are {len(lines) - 1} data lines")
+    if (vw < 3).any():
+        k = int(np.flatnonzero(vw < 3)[0])
+        raise MeshError(f"{path}, line {vl[k] + 1}: a point needs 3 coordinates")
+    # Extra columns (colours) after a point's coordinates are ignored.
+    points = vals[vf[:, None] + np.arange(3)]
     bad = ~np.isfinite(points).all(axis=1)
     if bad.any():
-        raise MeshError(f"{path}, line {vrows[int(np.flatnonzero(bad)[0])][0] + 1}: non-finite coordinate")
-    try:
-        counts = np.array([int(w[0]) for _, w in frows], dtype=np.int64)
-        # Tokens after a face's corners (a colour) are ignored.
-        flat = [t for (_, w), c in zip(frows, counts.tolist()) for t in w[1:c + 1]]
-        indices = np.array(flat).astype(np.int64) if flat else np.zeros(0, np.int64)
-    except ValueError:
-        raise MeshError(f"{path}: unreadable face indices") from None
-    have = np.fromiter((len(w) - 1 for _, w in frows), dtype=np.int64, count=n_faces)
-    short = (have < counts) | (counts < 3)
+        raise MeshError(f"{path}, line {vl[int(np.flatnonzero(bad)[0])] + 1}: non-finite coordinate")
+    counts = vals[ff]
+    short = (counts != np.round(counts)) | (counts < 3) | (fw - 1 < counts)
     if short.any():
         k = int(np.flatnonzero(short)[0])
-        raise MeshError(f"{path}, line {frows[k][0] + 1}: a face needs at least 3 corners, all listed")
+        raise MeshError(f"{path}, line {fl[k] + 1}: a face needs a corner count of at least 3, "
+                        "then that many point indices")
+    counts = counts.astype(np.int64)
     corner_face = np.repeat(np.arange(n_faces), counts)
-    bad = (indices < 0) | (indices >= n_points)
+    offsets = np.cumsum(counts) - counts
+    # Tokens after a face's corners (a colour) are ignored.
+    raw = vals[ff[corner_face] + 1 + np.arange(corner_face.size) - offsets[corner_face]]
+    indices = raw.astype(np.int64)
+    bad = (raw != indices) | (indices < 0) | (indices >= n_points)
     if bad.any():
         k = int(corner_face[np.flatnonzero(bad)[0]])
-        raise MeshError(f"{path}, line {frows[k][0] + 1}: face refers to a point that does not exist "
+        raise MeshError(f"{path}, line {fl[k] + 1}: face refers to a point that does not exist "
                         f"(there are {n_points} points)")
     return PolyMesh(points, counts, indices)
+
+
+def _off_bad_token(path: Path, text: bytes, tok_line: np.ndarray) -> None:
+    # Error path only: find the first token numpy could not read.
+    for k, tok in enumerate(text.split()):
+        try:
+            float(tok)
+        except ValueError:
+            raise MeshError(f"{path}, line {tok_line[k] + 1}: unreadable number {tok.decode(errors='replace')!r}") from None
+    raise MeshError(f"{path}: unreadable numbers")
 
 
 _SLASH_TAIL = re.compile(rb"/\S*")

@@ -236,7 +236,7 @@ def test_large_ngon_in_ply(tmp_path):
     path = tmp_path / "big.ply"
     io.write_mesh(path, m)
     assert b"property list int int vertex_indices" in path.read_bytes()[:400]
-    with pytest.raises(MeshError, match="the faces have 300 corners but pymeshlab read 44"):
+    with pytest.raises(MeshError, match="the faces have 300 corners, so 298 triangles, but pymeshlab made 42"):
         io.read_mesh(path)
 
 
@@ -245,11 +245,11 @@ def test_ascii_ply_with_polygons(tmp_path):
             "property float y\nproperty float z\nelement face 2\n"
             "property list uchar int vertex_indices\nend_header\n"
             "0 0 0\n1 0 0\n2 0 0\n2 1 0\n1 1 0\n0 1 0\n4 0 1 4 5\n5 1 2 3 4 1\n")
-    # The second face repeats a corner: pymeshlab's polygonal_face_list()
-    # fails on it (std::bad_alloc), which must surface as a MeshError.
+    # The second face repeats a corner: pymeshlab drops a triangle of it (and
+    # its polygonal_face_list() would churn for a minute, then fail).
     p = tmp_path / "m.ply"
     p.write_text(text)
-    with pytest.raises(MeshError, match="pymeshlab cannot rebuild the polygons"):
+    with pytest.raises(MeshError, match="so 5 triangles, but pymeshlab made 4"):
         io.read_mesh(p)
     p.write_text(text.replace("5 1 2 3 4 1", "4 1 2 3 4"))
     m = io.read_mesh(p)
