@@ -242,7 +242,7 @@ def read_mesh(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     ------
     MeshError
         If the file is missing, unreadable, empty, of unknown format or
-        malformed; the message names the file and, for OBJ, the line.
+        malformed; the message names the file and, for OBJ and OFF, the line.
 
     Example
     -------
