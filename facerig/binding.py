@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .closest import SurfaceLocator
+from .closest import SurfaceLocator, SurfacePoints
 from .curvenet import Curvenet
 from .errors import CurvenetError
 from .laplacian import polygon_laplacian
@@ -79,8 +79,7 @@ class Binding:
         if not (np.isfinite(self.kappa) and self.kappa > 0):
             raise CurvenetError(f"kappa must be a positive number, got {kappa!r}")
         self.raster: Raster = rasterize(curvenet, density)
-        hit = (curvenet.locator if curvenet.mesh is mesh else SurfaceLocator(mesh)).project(
-            self.raster.samples)
+        hit = self._project(mesh, curvenet)
         self.surface = hit
         self.B = hit.matrix(mesh.n_points)
         self.L = sp.csr_matrix(polygon_laplacian(mesh) if L is None else L)
@@ -95,6 +94,31 @@ class Binding:
             A = (keep @ A @ keep + sp.diags(self.held.astype(float))).tocsr()
         self.A = A
         self.factor = SparseCholesky(A)
+
+    def _project(self, mesh: PolyMesh, curvenet: Curvenet) -> SurfacePoints:
+        """Closest points of the samples, each on the parts its curve is rooted on.
+
+        A curve on the skin must not bind to teeth or an eyeball that happen
+        to lie closer to some of its samples.
+        """
+        comps = mesh.components
+        _, vids, _ = curvenet.bindings()
+        samples = self.raster.samples
+        groups: dict[tuple, list[int]] = {}
+        for k, c in enumerate(curvenet.curves):
+            groups.setdefault(tuple(np.unique(comps[vids[c.points, 0]]).tolist()), []).append(k)
+        face_comp = comps[mesh.face_indices[mesh.face_offsets[:-1]]]
+        parts = []
+        for key, curves in groups.items():
+            rows = np.flatnonzero(np.isin(self.raster.curve, curves))
+            loc = SurfaceLocator(mesh, np.isin(face_comp, key))
+            parts.append((rows, loc.project(samples[rows])))
+        order = np.concatenate([r for r, _ in parts])
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
+        cat = lambda f: np.concatenate([getattr(h, f) for _, h in parts])[inv]  # noqa: E731
+        return SurfacePoints(cat("face"), cat("vertices"), cat("weights"), cat("positions"),
+                             cat("distance"))
 
     @property
     def S(self) -> sp.csr_matrix:

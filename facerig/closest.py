@@ -56,6 +56,8 @@ class SurfaceLocator:
     ----------
     mesh : PolyMesh
         The surface; its positions are copied, later changes are not seen.
+    faces : (F,) bool array, optional
+        Restrict queries to these polygons (e.g. one connected part).
 
     Examples
     --------
@@ -65,10 +67,13 @@ class SurfaceLocator:
     ([[0.25, 0.5, 0.0]], [0])
     """
 
-    def __init__(self, mesh: PolyMesh):
-        if mesh.n_faces == 0:
-            raise MeshError("cannot find closest points on a mesh with no faces")
+    def __init__(self, mesh: PolyMesh, faces: np.ndarray | None = None):
         tri, tri_face = mesh.triangles
+        if faces is not None:
+            keep = np.asarray(faces, dtype=bool)[tri_face]
+            tri, tri_face = tri[keep], tri_face[keep]
+        if len(tri) == 0:
+            raise MeshError("cannot find closest points on a mesh with no faces")
         self._V = np.ascontiguousarray(mesh.points)
         self._F = np.ascontiguousarray(tri, dtype=np.int64)
         self._tri_face = tri_face

@@ -57,6 +57,7 @@ class Curvenet:
     def __init__(self, mesh: PolyMesh):
         self.mesh = mesh
         self._locator: SurfaceLocator | None = None
+        self._part_locators: dict[int, SurfaceLocator] = {}
         self._face: list[int] = []
         self._vids: list[tuple[int, int, int]] = []
         self._bary: list[tuple[float, float, float]] = []
@@ -80,7 +81,7 @@ class Curvenet:
             self._locator = SurfaceLocator(self.mesh)
         return self._locator
 
-    def add_point(self, position=None, vertex: int | None = None) -> int:
+    def add_point(self, position=None, vertex: int | None = None, component: int | None = None) -> int:
         """Add a control point rooted on the surface.
 
         Parameters
@@ -89,6 +90,8 @@ class Curvenet:
             A 3D position; the point is rooted at its closest surface point.
         vertex : int, optional
             A mesh point index; the point is rooted exactly there.
+        component : int, optional
+            Root a position only on this connected part of the mesh.
 
         Returns
         -------
@@ -108,9 +111,9 @@ class Curvenet:
             raise CurvenetError("add_point needs exactly one of position= or vertex=")
         if vertex is not None:
             return self.add_points(vertices=[vertex])[0]
-        return self.add_points(positions=[position])[0]
+        return self.add_points(positions=[position], component=component)[0]
 
-    def add_points(self, positions=None, vertices=None) -> list[int]:
+    def add_points(self, positions=None, vertices=None, component: int | None = None) -> list[int]:
         """Add many control points at once (vectorised :meth:`add_point`).
 
         Parameters
@@ -119,6 +122,9 @@ class Curvenet:
             Positions to root at their closest surface points.
         vertices : (K,) array_like of int, optional
             Mesh point indices.
+        component : int, optional
+            Root positions only on this connected part of the mesh (the
+            skin, say, rather than teeth that happen to be closer).
 
         Returns
         -------
@@ -145,7 +151,7 @@ class Curvenet:
             bary = np.tile([1.0, 0.0, 0.0], (len(v), 1))
         else:
             P = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-            hit = self.locator.project(P)
+            hit = self.component_locator(component).project(P)
             faces, vids, bary = hit.face, hit.vertices, hit.weights
         start = self.n_points
         self._face.extend(int(f) for f in faces)
@@ -153,6 +159,18 @@ class Curvenet:
         self._bary.extend(tuple(float(x) for x in r) for r in bary)
         self.structure_version += 1
         return list(range(start, self.n_points))
+
+    def component_locator(self, component: int | None) -> SurfaceLocator:
+        """A locator over one connected part of the mesh (the whole mesh for ``None``)."""
+        if component is None:
+            return self.locator
+        if not 0 <= int(component) < self.mesh.n_components:
+            raise CurvenetError(
+                f"component {component} does not exist; the mesh has {self.mesh.n_components}")
+        if component not in self._part_locators:
+            faces = self.mesh.components[self.mesh.face_indices[self.mesh.face_offsets[:-1]]] == component
+            self._part_locators[component] = SurfaceLocator(self.mesh, faces)
+        return self._part_locators[component]
 
     def bindings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Surface bindings of the control points.

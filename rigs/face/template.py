@@ -129,40 +129,72 @@ def _resample_path(mesh: PolyMesh, path: np.ndarray, count: int) -> np.ndarray:
 
 
 def _mouth_bag(mesh: PolyMesh, frame: MouthFrame, seam: LipSeam, component: int):
-    """Deepest point of the mouth bag and the paths to it from the seam centres (or None)."""
+    """The mouth bag's points, as a boolean mask over the mesh (or None).
+
+    The bag is either skin that folds inward at the seam (reached from the
+    seam through the mouth's interior, as on the built-in face), or a
+    separate part that fills the mouth region (ICT's mouth socket): the
+    largest such part that straddles the mid-plane and reaches back.
+    """
     local = frame.to_local(mesh.points)
     a = frame.half_width
-    inside = ((mesh.components == component) & (local[:, 2] < 0.0) & (np.abs(local[:, 0]) < 1.3 * a)
+    region = ((local[:, 2] < 0.0) & (local[:, 2] > -4.5 * a) & (np.abs(local[:, 0]) < 1.6 * a)
               & (local[:, 1] < 0.5 * (frame.lip_top + frame.nose))
               & (local[:, 1] > -0.5 * (frame.lip_bottom + frame.chin)))
-    if not inside.any():
-        return None
-    allowed = inside.copy()
+    comps = mesh.components
+    # Folded skin: walk from the seam through the mouth interior only.
+    allowed = region & (comps == component)
     allowed[seam.upper] = True
     allowed[seam.lower] = True
-    # Walk only through the mouth interior.
     mask = sp.diags(allowed.astype(float))
     G = (mask @ _edge_graph(mesh) @ mask).tocsr()
     G.eliminate_zeros()
-    starts = [seam.upper[len(seam.upper) // 2], seam.lower[len(seam.lower) // 2]]
-    dist, pred = dijkstra(G, indices=starts, return_predecessors=True)
-    reach = np.isfinite(dist).all(axis=0) & inside
-    if not reach.any():
+    dist = dijkstra(G, indices=[seam.upper[len(seam.upper) // 2]], limit=np.inf)[0]
+    bag = np.isfinite(dist) & region & (comps == component)
+    # A separate part lying wholly in the mouth region, straddling the mid-plane.
+    counts = np.bincount(comps, minlength=mesh.n_components)
+    inside = np.bincount(comps, weights=region.astype(float), minlength=mesh.n_components)
+    lo = np.full(mesh.n_components, np.inf)
+    hi = np.full(mesh.n_components, -np.inf)
+    np.minimum.at(lo, comps, local[:, 0])
+    np.maximum.at(hi, comps, local[:, 0])
+    zmin = np.full(mesh.n_components, np.inf)
+    np.minimum.at(zmin, comps, local[:, 2])
+    part = (inside >= 0.9 * counts) & (lo < -0.3 * a) & (hi > 0.3 * a) & (zmin < -1.5 * a)
+    part[component] = False
+    if part.any():
+        best = int(np.argmax(np.where(part, counts, 0)))
+        if counts[best] > bag.sum():
+            bag = comps == best
+    if bag.sum() < 8 or local[bag, 2].min() > -1.0 * a:
         return None
-    ids = np.flatnonzero(reach)
-    # The deepest region is often flat: take its point nearest the mid-plane, so a
-    # symmetric face gets a symmetric net.
-    deep = ids[local[ids, 2] <= local[ids, 2].min() + 0.05 * a]
-    back = int(deep[np.argmin(np.abs(local[deep, 0]))])
-    if local[back, 2] > -1.0 * a:
-        return None
-    paths = []
-    for k in range(2):
-        p = [back]
-        while p[-1] != starts[k]:
-            p.append(int(pred[k, p[-1]]))
-        paths.append(np.array(p[::-1]))
-    return back, paths
+    return bag
+
+
+def _bag_profile(mesh: PolyMesh, frame: MouthFrame, bag: np.ndarray, count: int = 3):
+    """Mid-plane points of the bag: its back, and roof / floor points at even depths.
+
+    Returns
+    -------
+    back : (3,) local position
+    roof, floor : (count, 3) local positions
+    """
+    local = frame.to_local(mesh.points[bag])
+    tol = 1.5 * mesh.mean_edge_length()
+    mid = local[np.abs(local[:, 0]) < tol]
+    if len(mid) < 4:
+        mid = local[np.argsort(np.abs(local[:, 0]))[:16]]
+    back = mid[np.argmin(mid[:, 2])] * [0.0, 1.0, 1.0]
+    front = mid[:, 2].max()
+    roof, floor = [], []
+    for t in np.linspace(0, 1, count + 2)[1:-1]:
+        z = front + t * (back[2] - front)
+        near = mid[np.abs(mid[:, 2] - z) < tol]
+        if len(near) == 0:
+            near = mid[np.argsort(np.abs(mid[:, 2] - z))[:4]]
+        roof.append([0.0, near[:, 1].max(), z])
+        floor.append([0.0, near[:, 1].min(), z])
+    return back, np.array(roof), np.array(floor)
 
 
 def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
@@ -197,7 +229,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         # Root at the front surface under (x, y): start level with the front-most
         # nearby point, then project, so nearby targets stay distinct points.
         z = frame.to_local(mesh.points[front.vertex((x, y))])[2]
-        return net.add_point(position=frame.to_world([x, y, z]))
+        return net.add_point(position=frame.to_world([x, y, z]), component=comp)
 
     up = _resample_path(mesh, seam.upper, seam_points)
     lo = _resample_path(mesh, seam.lower, seam_points)
@@ -289,15 +321,18 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     bag = _mouth_bag(mesh, frame, seam, comp)
     back = None
     if bag is not None:
-        back_v, paths = bag
-        back = add_v(back_v)
-        for name, path, start in (("bag_upper", paths[0], seam_u[len(seam_u) // 2]),
-                                  ("bag_lower", paths[1], seam_l[len(seam_l) // 2])):
-            mid = _resample_path(mesh, path, 5)[1:-1] if len(path) >= 5 else path[1:-1]
-            # On the mid-plane, so the bag curves of a symmetric face are symmetric.
-            q = frame.to_local(mesh.points[mid]) * [0.0, 1.0, 1.0]
-            inner = [net.add_point(position=frame.to_world(p)) for p in q]
-            net.add_curve([start] + inner + [back], name=name)
+        # Bag points lie on the mid-plane, so a symmetric face gets a symmetric net.
+        part = int(np.bincount(mesh.components[bag]).argmax())
+        back_q, roof, floor = _bag_profile(mesh, frame, bag)
+        root = lambda q: net.add_point(position=frame.to_world(q), component=part)  # noqa: E731
+        back = root(back_q)
+        curves = [("bag_upper", seam_u[len(seam_u) // 2], roof)]
+        # A floor curve only where the bag has a floor apart from its roof; two
+        # curves through the same points with different v would fight.
+        if (roof[:, 1] - floor[:, 1]).min() > 0.3 * frame.half_width:
+            curves.append(("bag_lower", seam_l[len(seam_l) // 2], floor))
+        for name, start, rows in curves:
+            net.add_curve([start] + [root(q) for q in rows] + [back], name=name)
 
     _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back)
     return net, frame
