@@ -68,6 +68,12 @@ from facerig.laplacian import face_stiffness
 from facerig.mesh import PolyMesh
 from facerig.raster import curve_splines
 
+#: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
+#: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
+#: maps it by each intersection corner's affine map (its two branch vectors
+#: and normal), keeping shear, and interpolates that image along the curve.
+CROSS_MODES = ("affine", "width")
+
 #: A corner between consecutive branches wider than this is treated as flat
 #: (a T-junction): its cross product is too short, or points into the surface.
 FLAT_CORNER = np.deg2rad(170.0)
@@ -121,7 +127,8 @@ class _NetFrames:
     operations for any pose.
     """
 
-    def __init__(self, net: Curvenet, binding: Binding):
+    def __init__(self, net: Curvenet, binding: Binding, cross: str = "affine"):
+        self.cross = cross
         raster = binding.raster
         mesh = binding.mesh
         X = net.rest_positions
@@ -325,6 +332,7 @@ class _NetFrames:
         self.prev_src = np.where(first, 0, np.concatenate([[0], order[:-1]]))
         self.first_pos = np.flatnonzero(first)
         self.first_sign = start_sign[span[self.first_pos]] if K else np.zeros(0)
+        self.span_sign = start_sign
         last_pos = np.concatenate([self.first_pos[1:] - 1, [K - 1]]) if K else np.zeros(0, dtype=np.int64)
         self.last_pos = last_pos[self.has_end]
         # Segmented Hillis–Steele scan: the composition of K transport
@@ -337,26 +345,20 @@ class _NetFrames:
             k = np.flatnonzero(np.arange(K) - step >= seg_begin)
             self.scan.append((k, k - step))
             step *= 2
+        if nb:
+            self._set_rest(X, flat, br_point)
         rest_n = self.evaluate(X)[2][self.framed]
         bad = ~np.isfinite(rest_n).all(axis=1)
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
             raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
 
-    def evaluate(self, C: np.ndarray):
-        """Per-sample tangent, length, normal, width for control points ``C`` (P, 3).
-
-        Normals and widths are NaN on isolated curves.
-        """
-        t, length = _unit(self.T_op @ C)
-        n = np.full_like(t, np.nan)
-        w = np.full(self.M, np.nan)
-        if self.nb == 0:
-            return t, length, n, w
+    def _branches(self, C: np.ndarray):
+        """Per-branch tangent, length, corner normal (corner ``(i, next[i])``), corner
+        cross-product norm, branch normal and the paper's width, for control points ``C``."""
         bt, bl = _unit(self.Br @ C)
         nxt, prv = self.next, self.prev
-        cr = np.cross(bt, bt[nxt])                       # corner (i, next[i])
-        m, cn = _unit(cr)
+        m, cn = _unit(np.cross(bt, bt[nxt]))
         if len(self.flat):
             pair = m[self.flat_pair]                     # (flat, 2, 3): corners prev[i]→i and next[i]→…
             m[self.flat], _ = _unit(np.einsum("fk,fkd->fd", self.flat_use, pair))
@@ -364,6 +366,59 @@ class _NetFrames:
         u -= np.einsum("bd,bd->b", u, bt)[:, None] * bt
         bn, _ = _unit(u)
         bw = bl + 0.5 * (cn * (bl[nxt] - bl) + cn[prv] * (bl[prv] - bl))
+        return bt, bl, m, cn, bn, bw
+
+    def _set_rest(self, X: np.ndarray, flat: np.ndarray, br_point: np.ndarray) -> None:
+        """Rest branch data: widths, and each corner's rest frame (its two branch
+        vectors and its normal) inverted, for the affine cross direction."""
+        bt, bl, m, _, bn, bw = self._branches(X)
+        self.rest_bl, self.rest_bw = bl, bw
+        self.rest_cross = np.cross(bn, bt)
+        v = bt * bl[:, None]
+        corner = np.stack([v, v[self.next], m], axis=-1)
+        valid = ~flat
+        self.corner_inv = np.zeros((self.nb, 3, 3))
+        self.corner_inv[valid] = np.linalg.inv(corner[valid])
+        self.corner_use = np.stack([valid, valid[self.prev]], axis=1).astype(float)
+        lonely = self.corner_use.sum(axis=1) == 0
+        if self.cross == "affine" and lonely.any():
+            raise CurvenetError(f"intersection point {int(br_point[np.flatnonzero(lonely)[0]])}: a curve "
+                                "leaves it between two flat corners; its cross direction is undefined")
+
+    def evaluate(self, C: np.ndarray):
+        """Per-sample tangent, length, normal and cross-direction image for control points ``C``.
+
+        Returns
+        -------
+        t : (M, 3) unit tangents
+        length : (M,) tangent lengths (finite differences)
+        n : (M, 3) unit normals (NaN on isolated curves)
+        cross : (M, 3) image of the rest cross direction ``n̆ × t̆`` in the posed
+            frame ``(t, n × t, n)`` (NaN on isolated curves); ``(0, 1, 0)`` at rest
+        """
+        t, length = _unit(self.T_op @ C)
+        n = np.full_like(t, np.nan)
+        cross = np.full_like(t, np.nan)
+        if self.nb == 0:
+            return t, length, n, cross
+        bt, bl, m, cn, bn, bw = self._branches(C)
+        if self.cross == "affine":
+            # Each corner's two branch vectors and its normal map affinely from
+            # rest; that map, applied to the branch's rest cross direction,
+            # keeps the shear that orthogonal frames with widths lose.
+            nxt = self.next
+            v = bt * bl[:, None]
+            scale = np.sqrt(bl * bl[nxt] / (self.rest_bl * self.rest_bl[nxt]))
+            Fc = np.stack([v, v[nxt], m * scale[:, None]], axis=-1) @ self.corner_inv
+            img = (self.corner_use[:, :1] * np.einsum("bij,bj->bi", Fc, self.rest_cross)
+                   + self.corner_use[:, 1:] * np.einsum("bij,bj->bi", Fc[self.prev], self.rest_cross))
+            img /= self.corner_use.sum(axis=1, keepdims=True)
+            coords = np.stack([np.einsum("bd,bd->b", img, bt),
+                               np.einsum("bd,bd->b", img, np.cross(bn, bt)),
+                               np.einsum("bd,bd->b", img, bn)], axis=1)
+        else:
+            coords = np.zeros((self.nb, 3))
+            coords[:, 1] = bw / self.rest_bw
 
         order = self.order
         tk = t[order]
@@ -382,15 +437,18 @@ class _NetFrames:
                                              np.einsum("kd,kd->k", ue, nb))
         phi = theta[self.span] * self.frac
         nk = np.cos(phi)[:, None] * uk + np.sin(phi)[:, None] * np.cross(tk, uk)
-        wa = bw[self.span_start][self.span]
-        wb = np.where(self.span_end >= 0, bw[self.span_end], 0.0)[self.span]
-        wk = np.where(self.span_end[self.span] >= 0, wa + self.frac * (wb - wa), wa)
+        # Cross coordinates in the curve's direction: a backward branch's
+        # frame has t and n × t reversed, which flips the normal component.
+        ca = coords[self.span_start] * np.stack([np.ones_like(self.span_sign), np.ones_like(self.span_sign),
+                                                 self.span_sign], axis=1)
+        cb = np.where((self.span_end >= 0)[:, None], coords[self.span_end] * [1.0, 1.0, -1.0], ca)
+        ck = ca[self.span] + self.frac[:, None] * (cb - ca)[self.span]
         f = self.framed
         nf = (self.gather @ nk)[f]
         nf -= np.einsum("kd,kd->k", nf, t[f])[:, None] * t[f]
         n[f], _ = _unit(nf)
-        w[f] = (self.gather @ wk)[f]
-        return t, length, n, w
+        cross[f] = (self.gather @ ck)[f]
+        return t, length, n, cross
 
 
 # ---------------------------------------------------------------------------
@@ -434,7 +492,9 @@ class ProfileMover:
     """
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
-                 density: float = 5.0, binding: Binding | None = None):
+                 density: float = 5.0, binding: Binding | None = None, cross: str = "affine"):
+        if cross not in CROSS_MODES:
+            raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if binding is None:
             binding = Binding(mesh, curvenet, kappa=kappa, density=density)
         else:
@@ -453,9 +513,10 @@ class ProfileMover:
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
-        self._frames = _NetFrames(curvenet, binding)
-        t, length, n, w = self._frames.evaluate(self.rest_controls)
-        self._rest_t, self._rest_l, self._rest_w = t, length, w
+        self.cross = cross
+        self._frames = _NetFrames(curvenet, binding, cross)
+        t, length, n, _ = self._frames.evaluate(self.rest_controls)
+        self._rest_t, self._rest_l = t, length
         self._rest_frame = np.stack([t, np.cross(n, t), n], axis=-1)
         self._rest_samples = binding.raster.samples
         # Each sample's rest offset from its closest surface point.
@@ -508,15 +569,18 @@ class ProfileMover:
     def _gradient_offsets(self, C: np.ndarray) -> np.ndarray:
         """``F − I`` per sample (exactly 0-ish at rest: same operations, same bits)."""
         fr = self._frames
-        t, length, n, w = fr.evaluate(C)
+        t, length, n, cross = fr.evaluate(C)
         stretch = length / self._rest_l
         G = np.empty((fr.M, 3, 3))
         k = fr.framed
         if len(k):
-            frame = np.stack([t[k], np.cross(n[k], t[k]), n[k]], axis=-1)
-            ws = w[k] / self._rest_w[k]
-            scale = np.stack([stretch[k], ws, np.sqrt(stretch[k] * ws)], axis=-1)
-            G[k] = (frame * scale[:, None, :]) @ self._rest_frame[k].transpose(0, 2, 1)
+            tk, nk, ck, sk = t[k], n[k], cross[k], stretch[k]
+            side = ck[:, :1] * tk + ck[:, 1:2] * np.cross(nk, tk) + ck[:, 2:] * nk
+            # Normal scale √(l w): the area ratio's square root (w is the cross
+            # image's part perpendicular to t).
+            up = np.sqrt(np.abs(sk * ck[:, 1]))[:, None] * nk
+            frame = np.stack([sk[:, None] * tk, side, up], axis=-1)
+            G[k] = frame @ self._rest_frame[k].transpose(0, 2, 1)
         i = fr.iso
         if len(i):
             G[i] = stretch[i, None, None] * _min_rotation(self._rest_t[i], t[i])
@@ -603,7 +667,7 @@ class ProfileMoverNode(Node):
     def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
         """The curvenet (its own JSON format), kappa and density."""
         m = self.mover
-        return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density}
+        return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -615,7 +679,7 @@ class ProfileMoverNode(Node):
         try:
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             kappa, density = float(data["kappa"]), float(data["density"])
-            return cls(ProfileMover(mesh, net, kappa=kappa, density=density))
+            return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=str(data.get("cross", "affine"))))
         except (KeyError, TypeError, ValueError) as e:
             if isinstance(e, FormatError):
                 raise

@@ -84,11 +84,13 @@ def random_similarity(seed=3, scale=1.7):
     return scale * q, rng.normal(size=3)
 
 
-@pytest.fixture(scope="module", params=["quad", "tri"])
+@pytest.fixture(scope="module", params=[("quad", "affine"), ("tri", "affine"), ("quad", "width")],
+                ids=lambda p: "-".join(p))
 def grid(request):
-    mesh, sigma = mirror_grid(kind=request.param, extra_component=True)
+    kind, cross = request.param
+    mesh, sigma = mirror_grid(kind=kind, extra_component=True)
     net = spider_net(mesh)
-    return mesh, sigma, net, ProfileMover(mesh, net)
+    return mesh, sigma, net, ProfileMover(mesh, net, cross=cross)
 
 
 def test_rest_in_rest_out(grid):
@@ -174,12 +176,14 @@ def test_degenerate_nets_are_refused_naming_the_curve():
     C[:] = C[0]                                               # everything collapses to a point
     with pytest.raises(CurvenetError, match="collapses"):
         mover.deform(C)
+    with pytest.raises(CurvenetError, match="cross"):
+        ProfileMover(mesh, spider_net(mesh), cross="shear")
 
 
 def test_node_round_trip(tmp_path):
     mesh, _ = mirror_grid(k=6, ny=10)
     net = spider_net(mesh)
-    node = ProfileMoverNode(ProfileMover(mesh, net, kappa=3.0))
+    node = ProfileMoverNode(ProfileMover(mesh, net, kappa=3.0, cross="width"))
     g = Graph()
     g.add(node, "mover")
     C = smooth_pose(net.rest_positions)
@@ -190,7 +194,8 @@ def test_node_round_trip(tmp_path):
     g2 = Graph.load(path, context={"mesh": mesh})
     g2.set("mover.control_points", C)
     assert np.abs(g2.get("mover.points") - want).max() < 1e-12
-    assert g2.nodes["mover"].mover.kappa == 3.0
+    loaded = g2.nodes["mover"].mover
+    assert loaded.kappa == 3.0 and loaded.cross == "width"
     with pytest.raises(FormatError, match="mesh"):
         Graph.load(path)
 
