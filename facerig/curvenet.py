@@ -392,7 +392,8 @@ class Curvenet:
         Raises
         ------
         CurvenetError
-            If a connected part of the net has no hand-set value in this map.
+            If a connected part of the net has no hand-set value in this map
+            (a point on no curve is no part: unset, its value is 0).
         """
         return self.weight_matrix([map_name])[:, 0]
 
@@ -414,6 +415,8 @@ class Curvenet:
             out[list(vals), k] = list(vals.values())
             has = np.zeros(ncomp, dtype=bool)
             has[label[known]] = True
+            # A point on no curve influences nothing: unset, it is simply 0.
+            has[label[self.degrees() == 0]] = True
             if not has.all():
                 comp = int(np.flatnonzero(~has)[0])
                 members = np.flatnonzero(label == comp)
@@ -423,7 +426,7 @@ class Curvenet:
                     f"weight map '{name}': the part of the net made of points "
                     f"{members[:8].tolist()}{'…' if len(members) > 8 else ''} ({where}) "
                     "has no hand-set value; set at least one")
-            free = np.flatnonzero(~known)
+            free = np.flatnonzero(~known & (self.degrees() > 0))
             if len(free):
                 fixed = np.flatnonzero(known)
                 A = Lnet[free][:, free].tocsc()

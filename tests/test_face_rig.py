@@ -185,3 +185,38 @@ def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
         seam = find_lip_seam(mesh, lm)
         assert seam.upper[0] == seam.lower[0] and seam.upper[-1] == seam.lower[-1]
         assert not set(seam.upper[1:-1]) & set(seam.lower[1:-1])
+
+
+@pytest.fixture(scope="module")
+def mediapipe_rig(mediapipe_mesh):
+    from tests.conftest import asset
+    return build(mediapipe_mesh, asset("mediapipe_canonical", "landmarks.json"))
+
+
+@pytest.fixture(scope="module")
+def makehuman_rig(makehuman_head):
+    from tests.conftest import asset
+    return build(makehuman_head, asset("makehuman_base", "landmarks.json"))
+
+
+@pytest.mark.parametrize("which", ["mediapipe_rig", "makehuman_rig"])
+def test_rig_builds_unchanged_on_other_faces(which, request):
+    rig = request.getfixturevalue(which)
+    assert abs(rig.pose() - rig.mesh.points).max() <= 1e-9 * rig.mesh.bounding_box_diagonal()
+    up = _above_nose(rig)
+    for name in ("smile", "ah", "oo", "jaw_left"):
+        d = np.linalg.norm(rig.pose_expression(name) - rig.mesh.points, axis=1)
+        assert np.isfinite(d).all() and d.max() > 0
+        assert d[up].max() < 0.01 * d.max(), name
+
+
+def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
+    rig = mediapipe_rig
+    removed = rig.metadata["removed_faces"]
+    assert len(removed) > 0 and rig.mesh.n_faces == mediapipe_mesh.n_faces - len(removed)
+    # The slit is open: one boundary loop runs through both lip centres.
+    lv = rig.metadata["landmark_vertices"]
+    assert all(not {lv["upper_lip_center"], lv["lower_lip_center"]} & set(loop.tolist())
+               for loop in mediapipe_mesh.boundary_loops)
+    assert any({lv["upper_lip_center"], lv["lower_lip_center"]} <= set(loop.tolist())
+               for loop in rig.mesh.boundary_loops)

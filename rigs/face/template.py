@@ -223,21 +223,37 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     front = _FrontSurface(mesh, frame, comp)
     a = frame.half_width
     net = Curvenet(mesh)
-    add_v = lambda v: net.add_point(vertex=int(v))  # noqa: E731
+    add_v = lambda v: dedupe(net.add_point(vertex=int(v)))  # noqa: E731
+
+    merge = 0.25 * mesh.mean_edge_length()
 
     def at(x, y):
         # Root at the front surface under (x, y): start level with the front-most
-        # nearby point, then project, so nearby targets stay distinct points.
+        # nearby point, then project. A target that lands on an existing point
+        # (a coarse mesh, or a face cut off below the chin) reuses it.
         z = frame.to_local(mesh.points[front.vertex((x, y))])[2]
-        return net.add_point(position=frame.to_world([x, y, z]), component=comp)
+        return dedupe(net.add_point(position=frame.to_world([x, y, z]), component=comp))
+
+    def dedupe(pid):
+        X = net.rest_positions
+        d = np.linalg.norm(X[:pid] - X[pid], axis=1)
+        return int(np.argmin(d)) if pid and d.min() < merge else pid
+
+    def add_curve(ids, closed=False, name=None):
+        # Drop consecutive repeats left by merged points.
+        ids = [i for k, i in enumerate(ids) if k == 0 or i != ids[k - 1]]
+        if closed and len(ids) > 1 and ids[0] == ids[-1]:
+            ids = ids[:-1]
+        if len(ids) >= (3 if closed else 2):
+            net.add_curve(ids, closed=closed, name=name)
 
     up = _resample_path(mesh, seam.upper, seam_points)
     lo = _resample_path(mesh, seam.lower, seam_points)
     r_corner, l_corner = add_v(up[0]), add_v(up[-1])
     seam_u = [r_corner] + [add_v(v) for v in up[1:-1]] + [l_corner]
     seam_l = [r_corner] + [add_v(v) for v in lo[1:-1]] + [l_corner]
-    net.add_curve(seam_u, name="seam_upper")
-    net.add_curve(seam_l, name="seam_lower")
+    add_curve(seam_u, name="seam_upper")
+    add_curve(seam_l, name="seam_lower")
 
     # Lip borders: the seam pushed outward to the lip top/bottom, tapering to the corners.
     def border(seam_ids, sign, height):
@@ -252,8 +268,8 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     seam_h_lo = frame.to_local(net.rest_positions[seam_l[len(seam_l) // 2]])[1]
     bord_u = border(seam_u, +1, frame.lip_top - seam_h_up)
     bord_l = border(seam_l, -1, frame.lip_bottom + seam_h_lo)
-    net.add_curve(bord_u, name="border_upper")
-    net.add_curve(bord_l, name="border_lower")
+    add_curve(bord_u, name="border_upper")
+    add_curve(bord_l, name="border_lower")
 
     # Extent and anchor loops, as ellipses around the mouth; spokes at fixed angles.
     top_e = frame.lip_top + 0.3 * (frame.nose - frame.lip_top)
@@ -280,8 +296,8 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
 
     ext_ids, ext_key, ext_t = loop(1.55 * a, top_e, bot_e, 1)
     anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 2)
-    net.add_curve(ext_ids, closed=True, name="extent")
-    net.add_curve(anc_ids, closed=True, name="anchor")
+    add_curve(ext_ids, closed=True, name="extent")
+    add_curve(anc_ids, closed=True, name="anchor")
 
     n_up = len(fr)
     # Spoke k starts at: right corner, upper seam points (right→left), left corner, lower (left→right).
@@ -309,14 +325,14 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         if k == chin_spoke and 0.0 in fr:
             chain.append(chin_pt)
         chain.append(an)
-        net.add_curve(chain, name=f"spoke{k}")
+        add_curve(chain, name=f"spoke{k}")
 
     # Jaw line: from the anchor loop's lower right, through the chin, to its lower left.
     q_r = -np.pi * 0.82
     q_l = -np.pi * 0.18
     jr = at(*ellipse(q_r, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
     jl = at(*ellipse(q_l, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
-    net.add_curve([jr, chin_pt, jl], name="jaw_line")
+    add_curve([jr, chin_pt, jl], name="jaw_line")
 
     bag = _mouth_bag(mesh, frame, seam, comp)
     back = None
@@ -332,7 +348,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         if (roof[:, 1] - floor[:, 1]).min() > 0.3 * frame.half_width:
             curves.append(("bag_lower", seam_l[len(seam_l) // 2], floor))
         for name, start, rows in curves:
-            net.add_curve([start] + [root(q) for q in rows] + [back], name=name)
+            add_curve([start] + [root(q) for q in rows] + [back], name=name)
 
     _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back)
     return net, frame
