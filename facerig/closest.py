@@ -113,3 +113,36 @@ class SurfaceLocator:
         w = np.clip(w, 0.0, None)
         w /= w.sum(axis=1, keepdims=True)
         return SurfacePoints(self._tri_face[tri], vid, w, C, np.sqrt(np.maximum(d2, 0.0)))
+
+    def cast(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+        """First surface hit of each ray.
+
+        Parameters
+        ----------
+        origins, directions : (K, 3) array_like
+            Ray origins and directions (need not be unit).
+
+        Returns
+        -------
+        hit : (K,) bool
+            Whether the ray meets the surface.
+        positions : (K, 3) array
+            The hit points (NaN where there is none).
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> ok, p = SurfaceLocator(m).cast([[0.5, 0.25, 3.0]], [[0, 0, -1]])
+        >>> ok.tolist(), p.round(6).tolist()
+        ([True], [[0.5, 0.25, 0.0]])
+        """
+        O = np.ascontiguousarray(np.atleast_2d(np.asarray(origins, dtype=np.float64)))
+        D = np.ascontiguousarray(np.atleast_2d(np.asarray(directions, dtype=np.float64)))
+        if O.shape != D.shape or O.ndim != 2 or O.shape[1] != 3:
+            raise MeshError(f"ray origins and directions must both be (K, 3), got {O.shape} and {D.shape}")
+        tri, t, _ = self._tree.intersect_ray_first(self._V, self._F, O, D)
+        hit = tri >= 0
+        pos = np.full(O.shape, np.nan)
+        pos[hit] = O[hit] + t[hit, None] * D[hit]
+        return hit, pos
+

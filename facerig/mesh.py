@@ -146,7 +146,7 @@ class PolyMesh:
         out._indices = self._indices
         # Topology does not depend on positions: share what is cached.
         for name in ("face_offsets", "corner_face", "corner_next", "edges",
-                     "_half_edges", "boundary_loops", "components", "triangles"):
+                     "_half_edges", "boundary_loops", "components"):
             if name in self.__dict__:
                 out.__dict__[name] = self.__dict__[name]
         return out
@@ -180,6 +180,36 @@ class PolyMesh:
         e = np.unique(he, axis=0)
         e.flags.writeable = False
         return e
+
+    def edge_defects(self) -> dict[str, np.ndarray]:
+        """Edges where the surface is not a consistently oriented manifold.
+
+        Returns
+        -------
+        dict
+            ``"non_manifold"``: (K, 2) edges shared by more than two faces;
+            ``"misoriented"``: (K, 2) edges two faces traverse in the same
+            direction (one of them is flipped). Each edge as ``(low, high)``.
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [3, 3], [0, 1, 2, 0, 3, 2])
+        >>> m.edge_defects()["misoriented"].tolist()
+        [[0, 2]]
+        """
+        he = self._half_edges
+        n = max(self.n_points, 1)
+        # Directed keys repeat when two faces run an edge the same way;
+        # undirected keys count how many faces share it.
+        directed, dcount = np.unique(he[:, 0] * n + he[:, 1], return_counts=True)
+        lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
+        undirected, ucount = np.unique(lo * n + hi, return_counts=True)
+        non_manifold = undirected[ucount > 2]
+        d = directed[dcount > 1]
+        misoriented = np.unique(np.minimum(d // n, d % n) * n + np.maximum(d // n, d % n))
+        misoriented = misoriented[~np.isin(misoriented, non_manifold)]
+        pair = lambda k: np.stack([k // n, k % n], axis=1)  # noqa: E731
+        return {"non_manifold": pair(non_manifold), "misoriented": pair(misoriented)}
 
     def mean_edge_length(self) -> float:
         """Mean length of the unique edges.
@@ -253,18 +283,29 @@ class PolyMesh:
 
     @cached_property
     def triangles(self) -> tuple[np.ndarray, np.ndarray]:
-        """Fan triangulation: ``(T, 3)`` corner indices and the ``(T,)`` source face.
+        """Triangulation: ``(T, 3)`` point indices and the ``(T,)`` source face.
 
-        Face ``f`` with corners ``c0..c(n-1)`` gives triangles
-        ``(c0, ck, ck+1)``; the indices are into ``points``.
+        Face ``f`` with corners ``c0..c(n-1)`` gives the fan ``(cs, cs+k, cs+k+1)``
+        from a start corner ``cs``: corner 0, except for quads, which are split
+        along their shorter diagonal. That choice depends only on the geometry,
+        so a mirror-symmetric mesh gets a mirror-symmetric surface (a fan from
+        corner 0 would split mirrored quads along different diagonals).
         """
         counts = self._counts
         ntri = counts - 2
         face = np.repeat(np.arange(self.n_faces), ntri)
         k = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-        start = self.face_offsets[face]
-        tri = np.stack([self._indices[start], self._indices[start + k + 1],
-                        self._indices[start + k + 2]], axis=1)
+        base = self.face_offsets[:-1]
+        shift = np.zeros(self.n_faces, dtype=np.int64)
+        quad = np.flatnonzero(counts == 4)
+        if len(quad):
+            c = self._indices[base[quad][:, None] + np.arange(4)]
+            d02 = np.linalg.norm(self._points[c[:, 0]] - self._points[c[:, 2]], axis=1)
+            d13 = np.linalg.norm(self._points[c[:, 1]] - self._points[c[:, 3]], axis=1)
+            shift[quad] = (d13 < d02).astype(np.int64)
+        n = counts[face]
+        corner = lambda j: self._indices[base[face] + (shift[face] + j) % n]  # noqa: E731
+        tri = np.stack([corner(0), corner(k + 1), corner(k + 2)], axis=1)
         return tri, face
 
     # -- geometry -----------------------------------------------------------

@@ -227,12 +227,18 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
 
     merge = 0.25 * mesh.mean_edge_length()
 
+    skin = net.component_locator(comp)
+    z_front = float(frame.to_local(mesh.points[mesh.components == comp])[:, 2].max()) + frame.half_width
+
     def at(x, y):
-        # Root at the front surface under (x, y): start level with the front-most
-        # nearby point, then project. A target that lands on an existing point
-        # (a coarse mesh, or a face cut off below the chin) reuses it.
-        z = frame.to_local(mesh.points[front.vertex((x, y))])[2]
-        return dedupe(net.add_point(position=frame.to_world([x, y, z]), component=comp))
+        # Root at the first skin hit of a ray from in front of the face, straight
+        # back (symmetric targets give symmetric points); where the ray misses, at
+        # the front-most skin point under (x, y). A target that lands on an
+        # existing point (a coarse mesh, or a face cut off below the chin) reuses it.
+        hit, pos = skin.cast(frame.to_world([[x, y, z_front]]), -frame.z[None])
+        if not hit[0]:
+            pos = frame.to_world([[x, y, frame.to_local(mesh.points[front.vertex((x, y))])[2]]])
+        return dedupe(net.add_point(position=pos[0], component=comp))
 
     def dedupe(pid):
         X = net.rest_positions
