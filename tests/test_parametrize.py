@@ -98,3 +98,29 @@ def test_residuals_are_small_on_consistent_data():
     p = parametrize(m, net)
     assert p.residuals["c"].shape == (p.binding.raster.n_samples,)
     assert p.residuals["c"].max() < 1e-9
+
+
+def test_face_maps_stay_near_their_range_on_ict(ict_mesh, ict_landmarks):
+    """Measured bounds, not the ideal [min w, max w]: soft barycentric constraints
+    make a map overshoot where it has a gradient across a curve (the outer vertex
+    of a triangle the curve crosses compensates the inner one), by about
+    gradient × edge / 2 — here, radial past its anchor loop."""
+    from rigs.face import find_lip_seam, open_mouth, refit_template
+    seam = find_lip_seam(ict_mesh, ict_landmarks)
+    mesh, _ = open_mouth(ict_mesh, seam)
+    net, _ = refit_template(mesh, ict_landmarks, seam)
+    p = parametrize(mesh, net)
+    W = net.weight_matrix()
+    Sw = p.binding.S @ W
+    reached = ~p.binding.held
+    # Against the sample values Sw, and against the control values w (the
+    # Catmull-Rom stencil itself overshoots w: v drops from 1 to ½ at the corners).
+    bound_sw = {"u": 0.005, "v": 0.01, "depth": 0.005, "radial": 0.1}
+    bound_w = {"u": 0.005, "v": 0.06, "depth": 0.005, "radial": 0.1}
+    for k, name in enumerate(net.map_names):
+        x = p[name][reached]
+        for vals, bound in ((Sw[:, k], bound_sw), (W[:, k], bound_w)):
+            lo, hi = vals.min(), vals.max()
+            over = max(lo - x.min(), x.max() - hi, 0.0) / (hi - lo)
+            assert over < bound[name], (name, over)
+    assert len(p.unreached) > 40 and (p["u"][p.binding.held] == 0).all()

@@ -325,20 +325,23 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         starts.append(seam_l[k])
         borders.append(bord_l[k])
     chin_pt = add_v(lv["chin"])
-    chin_spoke = 2 + n_up + n_up // 2  # the lower spoke at fraction 0
+    # The jaw line runs through the spokes of the lower face (the corner spokes and
+    # those under the mouth), between extent and anchor, and through the chin. It
+    # shares a point with each spoke it meets: curves that cross without a
+    # shared point ask for two values in one place.
+    jaw_pts = []
     for k, (s, b, e, an) in enumerate(zip(starts, borders, ext_key, anc_key)):
+        t = spoke_angles[k]
         chain = [s] + ([b] if b is not None else []) + [e]
-        if k == chin_spoke and 0.0 in fr:
-            chain.append(chin_pt)
+        if np.sin(t) < -1e-9 or np.cos(t) ** 2 > 1 - 1e-12:
+            jp = chin_pt if abs(np.cos(t)) < 1e-9 else at(*ellipse(t, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
+            chain.append(jp)
+            jaw_pts.append((t % (2 * np.pi) if t < np.pi - 1e-9 else t, jp))
         chain.append(an)
         add_curve(chain, name=f"spoke{k}")
-
-    # Jaw line: from the anchor loop's lower right, through the chin, to its lower left.
-    q_r = -np.pi * 0.82
-    q_l = -np.pi * 0.18
-    jr = at(*ellipse(q_r, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
-    jl = at(*ellipse(q_l, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
-    add_curve([jr, chin_pt, jl], name="jaw_line")
+    # Right corner (angle π) under the mouth to the left corner (angle 2π ≡ 0).
+    jaw_pts.sort(key=lambda q: q[0] if q[0] > 1e-9 else 2 * np.pi)
+    add_curve([p for _, p in jaw_pts], name="jaw_line")
 
     bag = _mouth_bag(mesh, frame, seam, comp)
     back = None
