@@ -20,8 +20,19 @@ a width ``w``:
   ``l / l̆`` (no roll about the curve can be read off a lone curve).
 
 With ``B = [t, n×t, n]`` and ``S = diag(l, w, √(lw))`` each sample's
-deformation gradient is ``F = (B S)(B̆ S̆)⁻¹``. Then, with the binding's one
-factorization of ``L + κBᵀB``:
+deformation gradient is ``F = (B S)(B̆ S̆)⁻¹`` — ``cross="width"``, the paper.
+The default, ``cross="affine"``, keeps that frame for ``t`` and ``n`` but
+maps the cross direction ``n̆ × t̆`` by each intersection corner's affine map
+(its two branch vectors and its normal, from rest to pose), averaged over
+the branch's two corners and interpolated along the curve in the posed frame
+like the width: orthogonal frames cannot represent shear across a curve, and
+on the ICT sculpts that is most of what the frames miss (see
+``benchmarks/profile_mover.py``). Both keep the exact properties below.
+
+A sample at an intersection belongs to the spans on either side and takes
+the mean of their normals and cross images, so the result does not depend
+on the direction a curve runs (mirror-symmetric input gives mirror-symmetric
+output). Then, with the binding's one factorization of ``L + κBᵀB``:
 
 1. ``F − I`` (9 numbers a sample) is interpolated over the mesh;
 2. averaged per face to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
@@ -32,8 +43,11 @@ factorization of ``L + κBᵀB``:
 Both solves are written for the displacement from rest (``F − I``,
 ``x − X̆``): the same system, but the rest pose gives a zero right-hand side
 and so returns the rest mesh to round-off, and held (unreached) components
-take displacement 0. This is the single-sided form: a curve is a soft handle,
-not a hinge (the paper's cut-cell form is a later step).
+take displacement 0. Translation is fixed only by the κ term; with the rest
+offsets it returns rest for the rest pose, and a rotation, translation or
+uniform scale of the whole net moves the reached mesh the same way. This is
+the single-sided form: a curve is a soft handle, not a hinge (the paper's
+cut-cell form is a later step).
 
 Example
 -------
@@ -97,14 +111,36 @@ def _skew(v: np.ndarray) -> np.ndarray:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
+def _perpendicular(t: np.ndarray) -> np.ndarray:
+    """(K, 3) unit vectors perpendicular to unit vectors ``t`` (crossed with
+    their least-aligned axis)."""
+    e = np.zeros_like(t)
+    e[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
+    return _unit(np.cross(e, t))[0]
+
+
+def _apply_min_rotation(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b``."""
+    w = np.cross(a, b)
+    c = np.einsum("kd,kd->k", a, b)
+    flip = c < -1.0 + 1e-12
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (c[:, None] * v + np.cross(w, v)
+               + w * (np.einsum("kd,kd->k", w, v) / (1.0 + c))[:, None])
+    if flip.any():
+        out[flip] = np.einsum("kij,kj->ki", _min_rotation(a[flip], b[flip]), v[flip])
+    return out
+
+
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K, 3, 3) smallest rotations taking unit vectors ``a`` to unit vectors ``b``."""
     v = np.cross(a, b)
     c = np.einsum("kd,kd->k", a, b)
-    K = _skew(v)
     flip = c < -1.0 + 1e-12
+    # I + [v]× + [v]×²/(1+c) = c I + [v]× + v vᵀ/(1+c), since [v]×² = v vᵀ − |v|² I.
     with np.errstate(invalid="ignore", divide="ignore"):
-        R = np.eye(3) + K + (K @ K) / (1.0 + c)[:, None, None]
+        R = (v / (1.0 + c)[:, None])[:, :, None] * v[:, None, :] + _skew(v)
+    R[:, [0, 1, 2], [0, 1, 2]] += c[:, None]
     if flip.any():
         # Opposite vectors: a half turn about any axis perpendicular to a.
         af = a[flip]
@@ -335,16 +371,10 @@ class _NetFrames:
         self.span_sign = start_sign
         last_pos = np.concatenate([self.first_pos[1:] - 1, [K - 1]]) if K else np.zeros(0, dtype=np.int64)
         self.last_pos = last_pos[self.has_end]
-        # Segmented Hillis–Steele scan: the composition of K transport
-        # rotations in log₂(longest span) batched matrix products.
-        seg_begin = np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K else np.zeros(0, dtype=np.int64)
-        self.scan = []
-        step = 1
-        longest = int(np.max(np.bincount(span))) if K else 0
-        while step < longest:
-            k = np.flatnonzero(np.arange(K) - step >= seg_begin)
-            self.scan.append((k, k - step))
-            step *= 2
+        # Transport angles accumulate by a segmented cumulative sum: each
+        # span's sum restarts at its first position.
+        self.seg_begin = (np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K
+                          else np.zeros(0, dtype=np.int64))
         if nb:
             self._set_rest(X, flat, br_point)
         rest_n = self.evaluate(X)[2][self.framed]
@@ -420,23 +450,36 @@ class _NetFrames:
             coords = np.zeros((self.nb, 3))
             coords[:, 1] = bw / self.rest_bw
 
+        # Parallel transport without composing rotations: measure every
+        # transported normal against a reference perpendicular r_k (any will
+        # do; angles are taken mod 2π). A step's minimal rotation R_k maps
+        # r_{k-1} to r_k turned by Δψ_k about t_k, and since R_k commutes with
+        # turning about the tangent, the transported normal is r_k turned by
+        # the running sum of Δψ along the span.
         order = self.order
         tk = t[order]
+        ref = _perpendicular(tk)
         prev_t = t[self.prev_src]
         prev_t[self.first_pos] = self.first_sign[:, None] * bt[self.span_start]
-        P = _min_rotation(prev_t, tk)
-        for k, j in self.scan:
-            P[k] = P[k] @ P[j]
-        uk = np.einsum("kij,kj->ki", P, bn[self.span_start][self.span])
+        prev_v = np.roll(ref, 1, axis=0)
+        prev_v[self.first_pos] = bn[self.span_start]
+        carried = _apply_min_rotation(prev_t, tk, prev_v)
+        dpsi = np.arctan2(np.einsum("kd,kd->k", np.cross(ref, carried), tk),
+                          np.einsum("kd,kd->k", ref, carried))
+        total = np.cumsum(dpsi)
+        psi = total - (total - dpsi)[self.seg_begin]
         theta = np.zeros(len(self.span_start))
         if len(self.has_end):
+            last = self.last_pos
+            u_last = (np.cos(psi[last])[:, None] * ref[last]
+                      + np.sin(psi[last])[:, None] * np.cross(tk[last], ref[last]))
             te = -bt[self.span_end[self.has_end]]
-            ue = np.einsum("kij,kj->ki", _min_rotation(tk[self.last_pos], te), uk[self.last_pos])
+            ue = _apply_min_rotation(tk[last], te, u_last)
             nb = bn[self.span_end[self.has_end]]
             theta[self.has_end] = np.arctan2(np.einsum("kd,kd->k", ue, np.cross(nb, te)),
                                              np.einsum("kd,kd->k", ue, nb))
-        phi = theta[self.span] * self.frac
-        nk = np.cos(phi)[:, None] * uk + np.sin(phi)[:, None] * np.cross(tk, uk)
+        phi = psi + theta[self.span] * self.frac
+        nk = np.cos(phi)[:, None] * ref + np.sin(phi)[:, None] * np.cross(tk, ref)
         # Cross coordinates in the curve's direction: a backward branch's
         # frame has t and n × t reversed, which flips the normal component.
         ca = coords[self.span_start] * np.stack([np.ones_like(self.span_sign), np.ones_like(self.span_sign),
@@ -521,7 +564,9 @@ class ProfileMover:
         self._rest_samples = binding.raster.samples
         # Each sample's rest offset from its closest surface point.
         self._offset = self._rest_samples - binding.B @ self.rest_points
-        self._Bt = sp.csr_matrix(binding.B.T)
+        # κBᵀ, and the held rows, for solving with the factor directly (no copies).
+        self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
+        self._held = np.flatnonzero(binding.held)
         self._face_mean, self._face_rhs = self._face_operators()
         # The position solve's matrix must be the binding's L + κBᵀB: check
         # that the per-face blocks sum to the binding's Laplacian.
@@ -618,16 +663,45 @@ class ProfileMover:
         See the module docstring.
         """
         C = self._check(control_points)
+        return self._solve(C, self._gradient_offsets(C))
+
+    def deform_with(self, control_points: np.ndarray, gradients: np.ndarray) -> np.ndarray:
+        """Mesh points for posed control points and given per-sample gradients.
+
+        Steps 1–3 of :meth:`deform` with ``F`` supplied instead of read off
+        the net (e.g. a sculpt's own gradients, to measure what the frames
+        lose).
+
+        Parameters
+        ----------
+        control_points : (P, 3) array_like
+        gradients : (M, 3, 3) array_like
+            One deformation gradient per sample.
+
+        Returns
+        -------
+        (N, 3) array
+        """
+        C = self._check(control_points)
+        F = np.asarray(gradients, dtype=np.float64)
+        if F.shape != (self.binding.raster.n_samples, 3, 3):
+            raise CurvenetError(f"expected ({self.binding.raster.n_samples}, 3, 3) gradients, got {F.shape}")
+        return self._solve(C, F - np.eye(3))
+
+    def _solve(self, C: np.ndarray, G: np.ndarray) -> np.ndarray:
+        """The two solves, for control points C and per-sample F − I."""
         b = self.binding
-        G = self._gradient_offsets(C)
         M = len(G)
-        # Columns ordered (a, b) so that the per-face rows reshape straight into (3F, 3).
-        g = b.solve(G.transpose(0, 2, 1).reshape(M, 9), fill=0.0)
-        gf = self._face_mean @ g
-        rhs = self._face_rhs @ gf.reshape(-1, 3)
+        # Columns ordered (a, b) so that the per-face rows reshape straight into
+        # (3F, 3). Held points take displacement 0 (the binding's identity rows).
+        rhs = self._kBt @ G.transpose(0, 2, 1).reshape(M, 9)
+        rhs[self._held] = 0.0
+        g = b.factor.solve(rhs)
+        rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
         move = (b.S @ C - self._rest_samples) - np.einsum("mij,mj->mi", G, self._offset)
-        rhs += b.kappa * (self._Bt @ move)
-        return self.rest_points + b.solve_rhs(rhs, fill=0.0)
+        rhs += self._kBt @ move
+        rhs[self._held] = 0.0
+        return self.rest_points + b.factor.solve(rhs)
 
 
 # ---------------------------------------------------------------------------

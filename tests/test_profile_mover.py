@@ -137,6 +137,12 @@ def test_gradients_are_rotations_for_a_rotated_net(grid):
     assert np.abs(mover.gradients(net.rest_positions) - np.eye(3)).max() < 1e-12
 
 
+def test_deform_with_the_nets_own_gradients_is_deform(grid):
+    _, _, net, mover = grid
+    C = smooth_pose(net.rest_positions)
+    assert np.abs(mover.deform_with(C, mover.gradients(C)) - mover.deform(C)).max() < 1e-12
+
+
 def test_isolated_curve_translates_and_scales_exactly():
     mesh, _ = mirror_grid(k=8, ny=12)
     net = Curvenet(mesh)

@@ -1,0 +1,557 @@
+"""Profile Mover benchmarks: fidelity against ICT sculpts, and per-frame cost.
+
+Fidelity: a mouth curvenet is built on the ICT neutral (the lip seam as the
+mesh's own edge loop through the landmarks, lip borders, two loops, an outer
+anchor loop, twelve spokes); each of four sculpted expressions poses the net
+(``curvenet.points_on(sculpt)``), and the Profile Mover's surface is compared
+with the sculpt over the face points the sculpt moves (more than 5 % of its
+largest displacement), relative to the sculpt's mean displacement there —
+next to harmonic interpolation of the displacements on the same net and
+factor.
+
+Timing: per-frame ``deform`` next to the bare triangular solves of the same
+factor with 12 right-hand sides, medians of repeated runs in one process, on
+the ICT head and the procedural default face at three sizes.
+
+Run ``python -m benchmarks.profile_mover [--quick]``; writes
+``benchmarks/results/profile_mover.md`` and ``profile_mover_ict.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deformers.profile_mover import ProfileMover
+from facerig.binding import Binding
+from facerig.curvenet import Curvenet
+from facerig.io import read_mesh
+from facerig.mesh import PolyMesh
+from facerig.solver import SparseCholesky
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSETS = Path(os.environ.get("FACERIG_ASSETS", ROOT.parent / "shared" / "assets"))
+ICT = ASSETS / "ict_facekit"
+RESULTS = Path(__file__).resolve().parent / "results"
+EXPRESSIONS = ("jawOpen", "mouthSmile_L", "mouthFunnel", "mouthClose")
+
+
+# ---------------------------------------------------------------------------
+# building nets
+
+
+def front_project(mesh: PolyMesh, xy: np.ndarray, faces_mask: np.ndarray | None = None) -> np.ndarray:
+    """Points of the mesh seen from the front (+z) at the given (x, y): the
+    front-most triangle containing each (x, y) in projection.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+    xy : (K, 2) array
+    faces_mask : (F,) bool, optional
+        Polygons allowed (e.g. one component).
+
+    Returns
+    -------
+    (K, 3) array (NaN where nothing is hit)
+    """
+    tri, face = mesh.triangles
+    if faces_mask is not None:
+        tri = tri[faces_mask[face]]
+    P = mesh.points
+    a, b, c = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
+    out = np.full((len(xy), 3), np.nan)
+    lo = np.minimum(np.minimum(a, b), c)[:, :2]
+    hi = np.maximum(np.maximum(a, b), c)[:, :2]
+    for k, q in enumerate(np.asarray(xy, dtype=float)):
+        cand = np.flatnonzero((lo <= q).all(1) & (hi >= q).all(1))
+        if not len(cand):
+            continue
+        A, B, C = a[cand, :2], b[cand, :2], c[cand, :2]
+        den = (B[:, 1] - C[:, 1]) * (A[:, 0] - C[:, 0]) + (C[:, 0] - B[:, 0]) * (A[:, 1] - C[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            l1 = ((B[:, 1] - C[:, 1]) * (q[0] - C[:, 0]) + (C[:, 0] - B[:, 0]) * (q[1] - C[:, 1])) / den
+            l2 = ((C[:, 1] - A[:, 1]) * (q[0] - C[:, 0]) + (A[:, 0] - C[:, 0]) * (q[1] - C[:, 1])) / den
+        l3 = 1 - l1 - l2
+        inside = (l1 >= -1e-12) & (l2 >= -1e-12) & (l3 >= -1e-12) & np.isfinite(l1)
+        if not inside.any():
+            continue
+        z = l1 * a[cand, 2] + l2 * b[cand, 2] + l3 * c[cand, 2]
+        z[~inside] = -np.inf
+        j = int(np.argmax(z))
+        out[k] = l1[j] * a[cand[j]] + l2[j] * b[cand[j]] + l3[j] * c[cand[j]]
+    return out
+
+
+def around_project(mesh: PolyMesh, psi: np.ndarray, y: np.ndarray, axis_z: float,
+                   faces_mask: np.ndarray | None = None) -> np.ndarray:
+    """Points of the mesh seen from outside along horizontal rays leaving the
+    vertical axis ``x = 0, z = axis_z`` at angle ``psi`` (0 = straight ahead, +x positive).
+
+    Returns
+    -------
+    (K, 3) array (NaN where nothing is hit)
+    """
+    out = np.full((len(psi), 3), np.nan)
+    P = mesh.points - [0.0, 0.0, axis_z]
+    for k, (a, h) in enumerate(zip(psi, y)):
+        c, s = np.cos(a), np.sin(a)
+        rot = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]])         # turns direction psi to +z
+        hit = front_project(mesh.with_points(P @ rot.T), np.array([[0.0, h]]), faces_mask)[0]
+        out[k] = hit @ rot + [0.0, 0.0, axis_z]
+    return out
+
+
+def adjacency(mesh: PolyMesh):
+    """Point neighbours, faces of each point, and each face's point set (for edge walks)."""
+    nbr: dict[int, set] = {}
+    for u, v in mesh.edges.tolist():
+        nbr.setdefault(u, set()).add(v)
+        nbr.setdefault(v, set()).add(u)
+    faces_of: dict[int, list] = {}
+    for f, v in zip(mesh.corner_face.tolist(), mesh.face_indices.tolist()):
+        faces_of.setdefault(v, []).append(f)
+    offs = mesh.face_offsets
+    verts = [set(mesh.face_indices[offs[f]:offs[f + 1]].tolist()) for f in range(mesh.n_faces)]
+    return nbr, faces_of, verts
+
+
+def edge_loop(mesh: PolyMesh, start: int, toward: int, limit: int | None = None, adj=None) -> np.ndarray:
+    """The quad edge loop leaving ``start`` along the edge to its neighbour ``toward``
+    (at most its first ``limit`` points, if given: then it stops early at an irregular point).
+    ``adj`` is :func:`adjacency` of the mesh, to reuse across calls."""
+    nbr, faces_of, verts = adjacency(mesh) if adj is None else adj
+    loop = [start]
+    u, w = start, toward
+    while w != start and (limit is None or len(loop) < limit):
+        loop.append(w)
+        beside = set().union(*(verts[f] for f in faces_of[w] if u in verts[f]))
+        nxt = [x for x in nbr[w] if x not in beside]
+        if len(nxt) != 1 or len(loop) > mesh.n_points:
+            if limit is not None:
+                break                                # a walk stops at an irregular point
+            raise RuntimeError(f"edge loop from {start} breaks at point {w}")
+        u, w = w, nxt[0]
+    return np.array(loop)
+
+
+def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_every: int = 2,
+                  bag_depth: int = 12, anchor=(78.0, 5.3, 8.5)) -> Curvenet:
+    """The mouth net on the ICT neutral.
+
+    ICT welds the lips to the mouth socket, so the lip seam is not a boundary
+    loop of this mesh; it is the quad edge loop through the landmarks' mouth
+    corners and lip centres (checked). The lip border and two loops are
+    placed in polar coordinates about the mouth centre in the front view and
+    projected onto the front of the face; a farther loop and the anchor loop
+    wrap round the head (rays from a vertical axis); a mouth bag loop sits
+    ``bag_depth`` quad rings into the socket. Spokes run from the bag to the
+    anchor through every loop, following the mesh across the lip.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The ICT neutral.
+    landmarks : dict
+        The parsed ``landmarks.json`` (``landmarks`` and ``vertex_ids``).
+    per_loop : int
+        Control points per loop.
+    spoke_every : int
+        A spoke at every this many loop points.
+    bag_depth : int
+        Rings into the mouth socket for the bag loop (0: none).
+    anchor : (float, float, float)
+        The anchor loop's half-angle about the head (degrees) and its reach
+        above and below the mouth centre (cm).
+
+    Returns
+    -------
+    Curvenet
+    """
+    ids = landmarks["vertex_ids"]
+    lm = {k: np.asarray(v) for k, v in landmarks["landmarks"].items()}
+    corner_l, upper = ids["mouth_corner_l"], ids["upper_lip_center"]
+    first = min((v for v in mesh.edges[(mesh.edges == upper).any(1)].ravel() if v != upper),
+                key=lambda v: np.linalg.norm(mesh.points[v] - mesh.points[corner_l]))
+    adj = adjacency(mesh)
+    seam = edge_loop(mesh, upper, int(first), adj=adj)
+    need = [ids[k] for k in ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_center")]
+    if not set(need) <= set(seam.tolist()):
+        raise RuntimeError("the edge loop through the upper lip centre misses a mouth landmark")
+    centre = 0.5 * (lm["mouth_corner_l"] + lm["mouth_corner_r"])[:2]
+    sxy = mesh.points[seam, :2] - centre
+    s_ang = np.arctan2(sxy[:, 1], sxy[:, 0])
+    s_rad = np.linalg.norm(sxy, axis=1)
+    phi = 2 * np.pi * np.arange(per_loop) / per_loop           # 0 = character's left corner, CCW (front view)
+    diff = np.abs(np.angle(np.exp(1j * (s_ang[None] - phi[:, None]))))
+    seam_pts = seam[np.argmin(diff, axis=1)]
+    order = np.argsort(s_ang)
+    r_seam = np.interp(phi, s_ang[order], s_rad[order], period=2 * np.pi)
+    up = np.sin(phi) > 0
+    top = np.linalg.norm(lm["upper_lip_top"][:2] - centre) - np.interp(np.pi / 2, s_ang[order], s_rad[order], period=2 * np.pi)
+    bottom = np.linalg.norm(lm["lower_lip_bottom"][:2] - centre) - np.interp(-np.pi / 2, s_ang[order], s_rad[order], period=2 * np.pi)
+    c2, s2 = np.cos(phi) ** 2, np.sin(phi) ** 2
+    r_border = r_seam + 0.3 * c2 + np.where(up, top, bottom) * s2
+    half = 0.5 * np.linalg.norm(lm["mouth_corner_l"] - lm["mouth_corner_r"])   # ≈ 2.3 cm on ICT
+    loops = {
+        "lip_border": r_border,
+        "loop_inner": r_border + half * (0.45 * c2 + np.where(up, 0.25, 0.45) * s2),
+        "loop_outer": r_border + half * (1.0 * c2 + np.where(up, 0.5, 0.95) * s2),
+    }
+    comp = mesh.components
+    face_ok = comp[mesh.face_indices[mesh.face_offsets[:-1]]] == comp[upper]
+    net = Curvenet(mesh)
+    rings = []
+    # Spokes follow the mesh across the lip and into the mouth socket: from
+    # each seam point, straight quad walks into the socket (bag_depth rings:
+    # the mouth bag, which ICT welds to the face, so without it the socket
+    # only gets averaged gradients) and out over the lip towards the border.
+    # Straight chords there would cut through the lip or snap to the teeth.
+    seam_set = set(seam.tolist())
+    border_xy = centre + r_border[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1)
+    border_pts = front_project(mesh, border_xy, face_ok)
+    inner_walk, outer_mid = [], []
+    for k, v in enumerate(seam_pts.tolist()):
+        nb = [int(x) for x in mesh.edges[(mesh.edges == v).any(1)].ravel() if x != v and x not in seam_set]
+        out_nb = min(nb, key=lambda x: np.linalg.norm(mesh.points[x] - border_pts[k]))
+        in_nb = max(nb, key=lambda x: np.linalg.norm(mesh.points[x] - border_pts[k]))
+        if bag_depth:
+            inner_walk.append(edge_loop(mesh, v, in_nb, limit=bag_depth + 1, adj=adj))
+        path = edge_loop(mesh, v, out_nb, limit=30, adj=adj)
+        d = np.linalg.norm(mesh.points[path] - border_pts[k], axis=1)
+        stop = int(np.argmax(np.diff(d) > 0)) if (np.diff(d) > 0).any() else len(d) - 1
+        outer_mid.append(int(path[max(1, stop // 2)]))
+    if bag_depth:
+        bag_ids = net.add_points(vertices=[w[-1] for w in inner_walk])
+        net.add_curve(bag_ids, closed=True, name="mouth_bag")
+        rings.append(bag_ids)
+    seam_ids = net.add_points(vertices=seam_pts)
+    net.add_curve(seam_ids, closed=True, name="lip_seam")
+    rings.append(seam_ids)
+    for name, r in loops.items():
+        xy = centre + r[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1)
+        P = border_pts if name == "lip_border" else front_project(mesh, xy, face_ok)
+        if np.isnan(P).any():
+            raise RuntimeError(f"loop {name} leaves the face in the front view")
+        pid = net.add_points(positions=P)
+        net.add_curve(pid, closed=True, name=name)
+        rings.append(pid)
+    # The anchor loop sits in skin the mouth leaves still: under the eyes, in
+    # front of the ears, down the neck. It wraps round the head, so it is
+    # placed by rays from a vertical axis rather than in the front view;
+    # one more loop halfway keeps the spokes' spacing even.
+    axis_z = 1.0
+    last = net.rest_positions[rings[-1]]
+    psi_in = np.arctan2(last[:, 0], last[:, 2] - axis_z)
+    psi_out = np.deg2rad(anchor[0]) * np.cos(phi)
+    y_out = centre[1] + np.where(up, anchor[1], anchor[2]) * np.sin(phi)
+    y_far = 0.5 * (last[:, 1] + y_out)
+    for name, (psi, yy) in {"loop_far": (0.5 * (psi_in + psi_out), y_far),
+                            "anchor": (psi_out, y_out)}.items():
+        P = around_project(mesh, psi, yy, axis_z, face_ok)
+        if np.isnan(P).any():
+            raise RuntimeError(f"loop {name} misses the head")
+        pid = net.add_points(positions=P)
+        net.add_curve(pid, closed=True, name=name)
+        rings.append(pid)
+    lip = 2 if bag_depth else 1                       # rings[lip - 1] is the seam
+    for s in range(0, per_loop, spoke_every):
+        inside = []
+        if bag_depth:
+            inside = net.add_points(vertices=[inner_walk[s][len(inner_walk[s]) // 2]])
+        mid = net.add_points(vertices=[outer_mid[s]])
+        chain = rings[:1] if bag_depth else []
+        pts = [r[s] for r in chain] + inside + [rings[lip - 1][s]] + mid + [r[s] for r in rings[lip:]]
+        net.add_curve(pts, name=f"spoke{s // spoke_every}")
+    return net
+
+
+def polar_net(mesh: PolyMesh, centre_xy, radii, per_loop: int = 24, spokes: int = 8) -> Curvenet:
+    """A generic front-projected net: closed loops about a centre joined by spokes (timing)."""
+    phi = 2 * np.pi * np.arange(per_loop) / per_loop
+    net = Curvenet(mesh)
+    rings = []
+    for k, r in enumerate(radii):
+        P = front_project(mesh, np.asarray(centre_xy) + r * np.stack([np.cos(phi), np.sin(phi)], 1))
+        ids = net.add_points(positions=P)
+        net.add_curve(ids, closed=True, name=f"loop{k}")
+        rings.append(ids)
+    for s in range(0, per_loop, per_loop // spokes):
+        net.add_curve([ring[s] for ring in rings], name=f"spoke{s}")
+    return net
+
+
+# ---------------------------------------------------------------------------
+# fidelity
+
+
+def sculpt_gradients(mesh: PolyMesh, posed: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) per-face deformation gradients of a sculpt: each face's first
+    two edges and its unit normal, scaled by √(area ratio), mapped from rest."""
+    o, fi = mesh.face_offsets[:-1], mesh.face_indices
+
+    def frame(X):
+        e1, e2 = X[fi[o + 1]] - X[fi[o]], X[fi[o + 2]] - X[fi[o]]
+        n = np.cross(e1, e2)
+        return e1, e2, n
+
+    e1, e2, n = frame(posed)
+    r1, r2, rn = frame(mesh.points)
+    a, ra = np.linalg.norm(n, axis=1), np.linalg.norm(rn, axis=1)
+    n = n / a[:, None] * np.sqrt(a / ra)[:, None]
+    return np.stack([e1, e2, n], -1) @ np.linalg.inv(np.stack([r1, r2, rn / ra[:, None]], -1))
+
+
+def fidelity(mesh: PolyMesh, net: Curvenet):
+    """Errors of the Profile Mover and of harmonic interpolation on each sculpt."""
+    t0 = time.perf_counter()
+    binding = Binding(mesh, net)
+    t_bind = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    mover = ProfileMover(mesh, net, binding=binding)
+    t_pre = time.perf_counter() - t0
+    paper = ProfileMover(mesh, net, binding=binding, cross="width")
+    rest_c = net.rest_positions
+    face = mesh.components == mesh.components[net.bindings()[1][0, 0]]
+    rows, shapes = [], {}
+    for name in EXPRESSIONS:
+        sculpt = read_mesh(ICT / f"{name}.obj").points
+        posed = net.points_on(sculpt)
+        pm = mover.deform(posed)
+        harm = mesh.points + binding.solve(binding.S @ (posed - rest_c))
+        disp = np.linalg.norm(sculpt - mesh.points, axis=1)
+        moved = face & (disp > 0.05 * disp[face].max())
+        scale = disp[moved].mean()
+        row = {"name": name, "moved": int(moved.sum()), "scale": scale}
+        oracle = mover.deform_with(posed, sculpt_gradients(mesh, sculpt)[binding.surface.face])
+        for key, x in (("harmonic", harm), ("mover", pm), ("paper", paper.deform(posed)), ("oracle", oracle)):
+            e = np.linalg.norm(x - sculpt, axis=1) / scale
+            row[key] = (e[moved].mean(), np.percentile(e[moved], 95))
+            # what moves that should not: the still face points
+            row[key + "_still"] = np.linalg.norm(x - mesh.points, axis=1)[face & ~moved].mean() / scale
+        rows.append(row)
+        shapes[name] = (sculpt, harm, pm, moved, scale)
+    return binding, mover, rows, shapes, t_bind, t_pre
+
+
+def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
+    """Front views: neutral (with the net), sculpt, harmonic and Profile Mover, coloured by error."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    tri, face_of = mesh.triangles
+    P = mesh.points
+    comp = mesh.components
+    keep = (comp[tri] == comp[net.bindings()[1][0, 0]]).all(1)
+    c = P[tri].mean(1)
+    keep &= (c[:, 2] > 4.0) & (c[:, 1] > -11) & (c[:, 1] < 5) & (np.abs(c[:, 0]) < 9.5)
+    tri = tri[keep]
+    light = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
+    cmap = plt.get_cmap("inferno")
+
+    def draw(ax, X, err=None, title="", vmax=1.0):
+        V = X[tri]
+        nrm = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-30
+        shade = 0.35 + 0.65 * np.clip(nrm @ light, 0, 1)
+        if err is None:
+            col = np.stack([shade] * 3 + [np.ones_like(shade)], 1) * [0.85, 0.8, 0.75, 1]
+        else:
+            col = cmap(np.clip(err[tri].mean(1) / vmax, 0, 1) * 0.9)
+            col[:, :3] *= shade[:, None]
+        V3 = np.stack([V[..., 0], -V[..., 2], V[..., 1]], -1)      # depth along the view axis
+        ax.add_collection3d(Poly3DCollection(V3, facecolors=col, edgecolors="none"))
+        ax.set_xlim(-9.5, 9.5)
+        ax.set_ylim(-14, 5)
+        ax.set_zlim(-11, 5)
+        ax.set_box_aspect((19, 3, 16), zoom=1.45)
+        ax.view_init(elev=0, azim=-90)
+        ax.set_proj_type("ortho")
+        ax.set_axis_off()
+        ax.set_title(title, fontsize=9)
+
+    names = list(shapes)
+    fig = plt.figure(figsize=(12, 3.2 * len(names)), dpi=90)
+    fig.subplots_adjust(left=0.0, right=0.9, bottom=0.0, top=0.97, wspace=0.0, hspace=0.08)
+    for i, name in enumerate(names):
+        sculpt, harm, pm, moved, scale = shapes[name]
+        disp = np.linalg.norm(sculpt - P, axis=1) / scale
+        e_h = np.linalg.norm(harm - sculpt, axis=1) / scale
+        e_p = np.linalg.norm(pm - sculpt, axis=1) / scale
+        ax = fig.add_subplot(len(names), 4, 4 * i + 1, projection="3d")
+        ax.computed_zorder = False                 # draw the net over the surface
+        draw(ax, P, title="neutral + net" if i == 0 else "neutral")
+        if i == 0:
+            C = net.rest_positions
+            for cv in net.curves:
+                ids = cv.points + cv.points[:1] if cv.closed else cv.points
+                ax.plot(C[ids, 0], -C[ids, 2] - 0.3, C[ids, 1], color="tab:cyan", lw=0.8, zorder=10)
+        draw(fig.add_subplot(len(names), 4, 4 * i + 2, projection="3d"), sculpt, disp, f"{name}: sculpt (|d| / mean |d|)", 3.0)
+        mh = e_h[moved].mean()
+        mp = e_p[moved].mean()
+        draw(fig.add_subplot(len(names), 4, 4 * i + 3, projection="3d"), harm, e_h, f"harmonic, error {mh:.3f}")
+        draw(fig.add_subplot(len(names), 4, 4 * i + 4, projection="3d"), pm, e_p, f"Profile Mover, error {mp:.3f}")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1 / 0.9))
+    cax = fig.add_axes([0.91, 0.3, 0.015, 0.4])
+    fig.colorbar(sm, cax=cax, label="error / sculpt's mean displacement (sculpt column: |d| ÷ 3)")
+    fig.savefig(path)
+    plt.close(fig)
+
+
+LOSSES = """Where the Profile Mover loses, and why (rows 2 and 4 of the picture):
+
+- *mouthSmile_L*: the error that harmonic interpolation does not have sits on the
+  character's left temple, forehead and upper cheek, outside the anchor loop. The
+  smile moves skin up to the lower eyelid and the temple (its > 5 % region reaches
+  y = +3.6 cm, x = 9.2 cm), so the anchor loop is itself in moving skin; beyond it
+  the interpolated gradients are the anchor's (not the identity), and the position
+  solve integrates them across the rest of the head ('still' column). Displacement
+  interpolation only spreads the anchor's small displacement. Fix: the rig's
+  `radial` gate (DESIGN.md) so nothing beyond the mouth's reach moves, or an
+  anchor loop above the cheekbone (around the eyes).
+- *mouthClose* (and the cross-direction part of all four): the lips press together
+  with strong shear across the curves. Curve frames see the tangent exactly but
+  the cross direction only at intersections (`cross="affine"`) or not at all
+  (`cross="width"`, the paper's orthogonal frame), and the normal only through the
+  corner normals, which sit 10° (median) off the surface normal on this net (lip
+  roll, nostril sides). With the sculpt's own gradients (oracle column) the same
+  solves beat harmonic interpolation on all four sculpts, so the loss is in the
+  frames, not the solves. Fixes: the paper's two-sided cut-cell form (each side of
+  a curve its own frame: the lips are a hinge), more intersections along the lips
+  (lip border ↔ seam ties), and frames that take the cross direction from the
+  neighbouring curves along the whole span rather than only at intersections.
+- Not the mover's: samples of the inner spokes and of the mouth bag project onto
+  the teeth and gums (the binding takes the closest point on any component), so
+  those components count as reached and deform; the binding should project a
+  sample onto the component its curve is rooted on.
+"""
+
+
+# ---------------------------------------------------------------------------
+# timing
+
+
+def median_time(fn, repeat: int) -> float:
+    """Median wall time of ``repeat`` calls (after one warm-up call)."""
+    fn()
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None) -> dict:
+    t0 = time.perf_counter()
+    binding = Binding(mesh, net)
+    t_bind = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    SparseCholesky(binding.A)
+    t_factor = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    mover = ProfileMover(mesh, net, binding=binding)
+    t_pre = time.perf_counter() - t0
+    C = net.rest_positions if pose is None else pose
+    if pose is None:
+        rng = np.random.default_rng(0)
+        C = C + 0.05 * mesh.mean_edge_length() * rng.normal(size=C.shape)
+    rhs = np.random.default_rng(1).normal(size=(mesh.n_points, 12))
+    # Interleave the two measurements so drifts in machine load hit both.
+    t_solve, t_deform = [], []
+    for _ in range(3):
+        t_solve.append(median_time(lambda: binding.factor.solve(rhs), repeat))
+        t_deform.append(median_time(lambda: mover.deform(C), repeat))
+    ts, td = float(np.median(t_solve)), float(np.median(t_deform))
+    return {"label": label, "points": mesh.n_points, "samples": binding.raster.n_samples,
+            "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts, "deform": td,
+            "ratio": td / ts}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the 200k mesh")
+    args = ap.parse_args(argv)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    repeat = 5 if args.quick else 15
+    lines = ["# Profile Mover", "",
+             f"Machine: `os.cpu_count()` = {os.cpu_count()}, Python {sys.version.split()[0]}, "
+             f"numpy {np.__version__}. Written by `python -m benchmarks.profile_mover`.", ""]
+
+    timing = []
+    if (ICT / "generic_neutral_mesh.obj").exists():
+        mesh = read_mesh(ICT / "generic_neutral_mesh.obj")
+        landmarks = json.loads((ICT / "landmarks.json").read_text())
+        net = ict_mouth_net(mesh, landmarks)
+        binding, mover, rows, shapes, t_bind, t_pre = fidelity(mesh, net)
+        kinds = net.point_kinds()
+        lines += [
+            "## Fidelity on the ICT-FaceKit sculpts", "",
+            f"Net: lip seam (the mesh's edge loop through the landmarks), lip border, two loops, an "
+            f"anchor loop, {sum(c.name.startswith('spoke') for c in net.curves)} spokes; "
+            f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
+            f"{binding.raster.n_samples} samples; κ = {binding.kappa:.3g}; "
+            f"{len(binding.unreached)} unreached components held at rest.", "",
+            "Error = |reconstruction − sculpt| over the face points the sculpt moves (> 5 % of its "
+            "largest displacement), divided by the sculpt's mean displacement there. Harmonic = "
+            "`binding.solve(S @ (posed − rest))` added to rest, same net and factor. "
+            "'still' = mean motion of the face points the sculpt leaves (≤ 5 %), same units.", "",
+            "Profile Mover = `ProfileMover(..., cross=\"affine\")` (default: the cross direction "
+            "mapped by each intersection corner's affine map); paper widths = `cross=\"width\"` "
+            "(the paper's orthogonal frame with width ratio w/w̆).", "",
+            "Oracle = the same two solves fed the sculpt's own deformation gradients at the samples "
+            "(`deform_with`): what perfect frames would give with this net and the single-sided form.", "",
+            "| sculpt | moved pts | mean disp (cm) | harmonic mean / p95 | paper widths mean / p95 "
+            "| Profile Mover mean / p95 | oracle F mean / p95 | still: harmonic / paper / mover |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in rows:
+            lines.append(f"| {r['name']} | {r['moved']} | {r['scale']:.3f} | "
+                         + " | ".join(f"{r[k][0]:.3f} / {r[k][1]:.3f}" for k in ("harmonic", "paper", "mover", "oracle"))
+                         + f" | {r['harmonic_still']:.3f} / {r['paper_still']:.3f} / {r['mover_still']:.3f} |")
+        med = {k: np.median([r[k][0] for r in rows]) for k in ("harmonic", "paper", "mover", "oracle")}
+        lines += ["", f"Median of the means over the four sculpts: harmonic {med['harmonic']:.3f}, "
+                  f"paper widths {med['paper']:.3f}, Profile Mover {med['mover']:.3f}, oracle F {med['oracle']:.3f}.",
+                  "", LOSSES,
+                  "", "![ICT](profile_mover_ict.png)", ""]
+        picture(mesh, net, shapes, RESULTS / "profile_mover_ict.png")
+        print("\n".join(lines[-12:]))
+        ict_pose = net.points_on(read_mesh(ICT / "mouthSmile_L.obj").points)
+        timing.append(timing_row("ICT head (mouthSmile_L pose)", mesh, net, repeat, ict_pose))
+    try:
+        from rigs.default_face import default_face
+        sizes = (5000, 50000) if args.quick else (5000, 50000, 200000)
+        for n in sizes:
+            m = default_face(n)
+            net = polar_net(m, (0.0, -2.0), (2.0, 3.5, 5.0))
+            timing.append(timing_row(f"default_face({n})", m, net, repeat))
+            print(timing[-1])
+    except ImportError:
+        pass
+    lines += ["## Per-frame cost", "",
+              "`deform` = one frame (frames from the net, 9-column solve for F, 3-column solve for "
+              "positions); `solve ×12` = `binding.factor.solve` of one (N, 12) right-hand side on the "
+              "same factor; ratio = deform / solve ×12 (goal ≤ 1.5). Medians of 3 × "
+              f"{repeat} runs, interleaved. Bind = `Binding(...)` (raster, closest points, Laplacian, "
+              "factorization); factor = refactorizing its matrix alone; precompute = `ProfileMover(..., "
+              "binding=...)`.", "",
+              "| mesh | points | samples | bind (s) | factor (s) | precompute (s) | solve ×12 (ms) | deform (ms) | ratio |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in timing:
+        lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['bind']:.3f} | {r['factor']:.3f} | "
+                     f"{r['pre']:.3f} | {1e3 * r['solve12']:.2f} | {1e3 * r['deform']:.2f} | {r['ratio']:.2f} |")
+    text = "\n".join(lines) + "\n"
+    (RESULTS / "profile_mover.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
