@@ -112,7 +112,8 @@ def parametrization(mesh, net, repeat: int) -> dict:
     x0 = spsolve(Acsc, rhs[:, 0])
     out["naive_agrees"] = float(np.abs(X[:, 0] - x0).max())
     out.update(points=mesh.n_points, samples=b.raster.n_samples, control_points=net.n_points,
-               maps=W.shape[1], nnz=int(A.nnz), unreached=len(b.unreached))
+               maps=W.shape[1], curves=len(net.curves), parts=mesh.n_components, nnz=int(A.nnz),
+               unreached=len(b.unreached))
     return out
 
 
