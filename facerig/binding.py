@@ -12,6 +12,8 @@ held explicitly, never regularised into an invented answer.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -73,6 +75,7 @@ class Binding:
             raise CurvenetError("the curvenet belongs to a mesh with a different number of points")
         self.mesh = mesh
         self.curvenet = curvenet
+        _warn_defects(mesh)
         self.structure_version = curvenet.structure_version
         self.density = float(density)
         self.kappa = float(100.0 * mesh.mean_edge_length() if kappa is None else kappa)
@@ -159,3 +162,17 @@ class Binding:
             f = np.asarray(fill, dtype=np.float64)
             rhs[self.held] = f[self.held] if f.ndim and f.shape[0] == self.mesh.n_points else f
         return self.factor.solve(rhs)
+
+
+def _warn_defects(mesh: PolyMesh) -> None:
+    # The solve still works on such meshes (the Laplacian ignores
+    # orientation), but normals, and so the Profile Mover's frames, flip
+    # across these edges: say so rather than let the pose surprise.
+    defects = mesh.edge_defects()
+    for kind, what in (("non_manifold", "are shared by more than two faces"),
+                       ("misoriented", "join faces of opposite orientation (flipped faces)")):
+        e = defects[kind]
+        if len(e):
+            warnings.warn(f"{len(e)} mesh edge(s) {what}, e.g. between points "
+                          f"{e[0, 0]} and {e[0, 1]}; normals there are unreliable",
+                          stacklevel=3)

@@ -106,8 +106,17 @@ def _parse_set(items) -> dict[str, float]:
     return values
 
 
+def _check_out_extension(path: Path) -> None:
+    # Refuse an unknown format before the (slow) load and pose, not after.
+    from .io import MESH_EXTENSIONS, USD_EXTENSIONS
+    supported = MESH_EXTENSIONS + USD_EXTENSIONS
+    if path.suffix.lower() not in supported:
+        raise FacerigError(f"{path}: unknown mesh format {path.suffix!r}; supported: {', '.join(supported)}")
+
+
 def cmd_pose(args) -> int:
     from rigs.face import load
+    _check_out_extension(Path(args.out))
     rig = load(args.rig)
     if args.expression:
         if args.expression not in rig.expressions:

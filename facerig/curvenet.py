@@ -374,8 +374,13 @@ class Curvenet:
         X = self.rest_positions
         length = np.linalg.norm(X[seg[:, 0]] - X[seg[:, 1]], axis=1)
         if (length <= 0).any():
-            a, b = seg[length <= 0][0]
-            raise CurvenetError(f"points {a} and {b} are joined by a curve but sit at the same place")
+            k = int(np.flatnonzero(length <= 0)[0])
+            a, b = seg[k]
+            # segments() lists each curve's segments in order: find the curve.
+            ends = np.cumsum([len(c.points) - (not c.closed) for c in self._curves])
+            name = self._curves[int(np.searchsorted(ends, k, side="right"))].name
+            raise CurvenetError(f"curve '{name}': points {a} and {b} are joined by a segment "
+                                "but sit at the same place (a zero-length segment)")
         w = 1.0 / length
         W = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([seg[:, 0], seg[:, 1]]),
                                                    np.concatenate([seg[:, 1], seg[:, 0]]))),

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -838,6 +839,6 @@ def read_document(path: str | os.PathLike, fmt: str, version: int) -> tuple[dict
         try:
             with np.load(sidecar, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as e:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
             raise FormatError(f"{sidecar}: cannot read arrays: {e}") from e
     return doc, arrays
