@@ -784,8 +784,12 @@ def _decode(data: Any, arrays: Mapping[str, np.ndarray]) -> Any:
 def write_document(path: str | os.PathLike, doc: dict, arrays: Mapping[str, np.ndarray]) -> None:
     """Atomically write `doc` as JSON to `path` and `arrays` to ``path + ".npz"``.
 
-    The sidecar is written first, so the JSON never names arrays that are not
-    there; a stale sidecar is removed when there are no arrays.
+    Both files are written in full to temporary files before either replaces
+    its target (the sidecar first, so the JSON never names arrays that are
+    not there): a write that fails midway (a full disk) leaves the previous
+    pair as it was, rather than a new sidecar next to an old JSON. (Only a
+    failure of the JSON's final rename, after the sidecar's, can still
+    split the pair.) A stale sidecar is removed when there are no arrays.
     """
     path = os.fspath(path)
     try:
@@ -793,11 +797,15 @@ def write_document(path: str | os.PathLike, doc: dict, arrays: Mapping[str, np.n
     except (TypeError, ValueError) as e:
         raise FormatError(f"{path}: cannot write as JSON: {e}") from e
     sidecar = path + ".npz"
-    if arrays:
-        with atomic_write(sidecar) as f:
-            np.savez(f, **arrays)
     with atomic_write(path, "w") as f:
         f.write(text)
+        # Make the JSON durable before the sidecar replaces the old one, so
+        # a full disk fails here, with both old files still in place.
+        f.flush()
+        os.fsync(f.fileno())
+        if arrays:
+            with atomic_write(sidecar) as z:
+                np.savez(z, **arrays)
     if not arrays and os.path.exists(sidecar):
         os.remove(sidecar)
 
