@@ -78,7 +78,8 @@ def parametrization(mesh, net, repeat: int) -> dict:
     Returns
     -------
     dict
-        Median seconds: ``bind``, ``solve4`` (``binding.solve`` of ``S @ W``),
+        Median seconds: ``bind``, ``solve4`` (``binding.solve`` of ``S @ W``,
+        ``W = net.weight_matrix()`` included), ``net_weights`` (that alone),
         ``library`` (the two together), ``floor`` (``SparseCholesky(A)`` +
         its solve), ``floor_solve`` (the solve alone), ``naive`` (``spsolve``
         per map); bind pieces; sizes.
@@ -101,12 +102,14 @@ def parametrization(mesh, net, repeat: int) -> dict:
     paths = {
         "bind": bind,
         "solve4": lambda: b.solve(b.S @ net.weight_matrix()),
+        "net_weights": net.weight_matrix,
         "floor": lambda: SparseCholesky(A).solve(rhs),
         "floor_solve": lambda: factor.solve(rhs),
         "naive": lambda: [spsolve(Acsc, rhs[:, k]) for k in range(rhs.shape[1])],
     }
     out = interleaved(paths, repeat)
     out["library"] = out["bind"] + out["solve4"]
+    out["rounds"] = repeat
     out["pieces"] = {k: float(np.median(v)) for k, v in pieces.items()}
     X = b.solve(b.S @ W)
     x0 = spsolve(Acsc, rhs[:, 0])
@@ -152,7 +155,7 @@ def measure(size: str) -> dict:
     """Everything for one size, in this process (see the module docstring)."""
     label, mesh, landmarks = load_case(size)
     n = mesh.n_points
-    repeat = 5 if n < 50_000 else 3 if n < 200_000 else 2
+    repeat = 5 if n < 50_000 else 3 if n < 200_000 else 1  # 400k: one round fits the budget
     progress(f"{label}: {n} points, template refit")
     opened, net = template_net(mesh, landmarks)
     progress(f"{label}: parametrization, {repeat} rounds")
