@@ -77,7 +77,10 @@ def main(argv=None) -> int:
             notes.append(f"scaling --size {size} failed (exit {e.returncode}); see stderr")
     (RESULTS / "scaling.json").write_text(json.dumps(results, indent=1))
     progress("edits on the ICT head")
-    edit = guarded("edits", edits.measure, notes)
+    edit = guarded("edits on the ICT head", edits.measure, notes)
+    if "error" in edit:
+        progress("edits on the built-in face (25k) instead")
+        edit = guarded("edits on the built-in face (25k)", lambda: edits.measure("25000"), notes)
     (RESULTS / "edits.json").write_text(json.dumps(edit, indent=1))
     progress("export on the ICT head")
     exp = guarded("export", export.measure, notes)

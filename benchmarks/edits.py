@@ -5,11 +5,12 @@ poses), a remap-spline key edit, a control change, and the bare
 parametrization re-solve (``binding.solve`` of 4 columns), as median wall
 times in one process, each also as a fraction of ``rigs.face.build``.
 
-Run ``python -m benchmarks.edits``; prints JSON.
+Run ``python -m benchmarks.edits [--size ict|N]``; prints JSON.
 """
 
 from __future__ import annotations
 
+import argparse
 import itertools
 import json
 import sys
@@ -22,6 +23,8 @@ from .timing import interleaved, progress, timed
 
 WEIGHT_MAP = "radial"
 REMAP = "lip_reach"
+# The nodes of a weight edit's re-solve: the net's auto-smooth, then the maps on the mesh.
+RESOLVE_NODES = ("net_maps", "parametrize")
 
 
 def edit_paths(rig) -> dict:
@@ -60,9 +63,17 @@ def node_shares(rig, paths: dict, count: int = 6) -> dict:
     return out
 
 
-def measure(repeat: int = 15) -> dict:
-    """Time the edits and the rebuild on the ICT head (see the module docstring)."""
-    label, mesh, landmarks = load_case("ict")
+def measure(size: str = "ict", repeat: int = 15) -> dict:
+    """Time the edits and the rebuild (see the module docstring).
+
+    Parameters
+    ----------
+    size : str
+        ``"ict"`` (the ICT head) or a point count of the built-in face.
+    repeat : int
+        Interleaved rounds of the edits.
+    """
+    label, mesh, landmarks = load_case(size)
     progress(f"edits: building the rig on the {label}")
     _, rig = timed(lambda: rigs.face.build(mesh, landmarks))
     rig.pose()
@@ -74,13 +85,17 @@ def measure(repeat: int = 15) -> dict:
     nodes = node_shares(rig, paths)
     progress("edits: full rebuilds")
     rebuild = interleaved({"rebuild": lambda: rigs.face.build(mesh, landmarks)}, 3)["rebuild"]
+    resolve = sum(nodes["weight edit + pose"].get(n, 0.0) for n in RESOLVE_NODES)
     return {"label": label, "points": rig.mesh.n_points, "times": times, "rebuild": rebuild,
+            "weight_resolve": resolve,
             "fraction": {k: t / rebuild for k, t in times.items()}, "nodes": nodes,
             "factorizations_during_edits": refactorized}
 
 
 def main(argv=None) -> int:
-    print(json.dumps(measure(), indent=1))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default="ict", help="'ict' (default) or points of the built-in face")
+    print(json.dumps(measure(ap.parse_args(argv).size), indent=1))
     return 0
 
 

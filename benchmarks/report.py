@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .scaling import BIND_PIECES
 from .timing import fit_exponent
 
 # Timed paths of the plot and the exponent fits: label → seconds from a scaling result.
@@ -91,9 +92,8 @@ def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
                      _ms(p["floor_solve"]),
                      f"{p['solve4'] / p['floor_solve']:.2f}"])
         other = p["bind"] - sum(p["pieces"].values())
-        pieces.append([r["label"], *(_ms(p["pieces"][k]) for k in
-                                     ("rasterize", "closest point", "Laplacian", "factorize")),
-                       _ms(other), _ms(p["bind"])])
+        pieces.append([r["label"], *(_ms(p["pieces"][k]) for k in BIND_PIECES), _ms(other),
+                       _ms(p["bind"])])
     lines = ["## Parametrization: bind + factorize + solve 4 maps", "",
              "Library = `Binding(mesh, net)` + `binding.solve(binding.S @ net.weight_matrix())`; "
              "floor = `SparseCholesky(binding.A).solve(rhs)` (cholespy, the same matrix and "
@@ -110,10 +110,11 @@ def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
                   "face sizes):", ""]
         lines += _table(["path", "k"], [[label, f"{k:.2f}"] for label, k in ks.items()])
     lines += ["### Where bind time goes (ms)", "",
-              "Timed inside `Binding(...)` by wrapping the functions it calls; other = B from the "
-              "closest points, components, `L + κBᵀB`, held rows.", ""]
-    lines += _table(["mesh", "rasterize", "closest point", "Laplacian", "factorize", "other", "bind"],
-                    pieces)
+              "Timed inside `Binding(...)` by wrapping the functions it calls (AABB trees = "
+              "`SurfaceLocator(...)` construction, one per group of mesh parts the curves are rooted "
+              "on; closest points = their queries); other = B from the closest points, components, "
+              "`L + κBᵀB`, held rows.", ""]
+    lines += _table(["mesh", *BIND_PIECES, "other", "bind"], pieces)
     return lines
 
 
@@ -155,17 +156,19 @@ def memory_section(results: list[dict]) -> list[str]:
 
 def edits_section(edits: dict) -> list[str]:
     if "error" in edits:
-        return ["## Interactive edits on the ICT head", "", f"Not measured: {edits['error']}", ""]
+        return ["## Interactive edits", "", f"Not measured: {edits['error']}", ""]
     rows = []
     for k, t in edits["times"].items():
         nodes = edits["nodes"].get(k, {})
         where = ", ".join(f"{n} {_ms(s)}" for n, s in sorted(nodes.items(), key=lambda x: -x[1])[:3])
         rows.append([k, _ms(t), f"{100 * edits['fraction'][k]:.2f} %", where or "—"])
-    return ["## Interactive edits on the ICT head", "",
+    return [f"## Interactive edits on the {edits['label']}", "",
             f"{edits['points']:,} points (mouth opened). Wall time per edit (median of interleaved "
             f"rounds) and as a fraction of a full rebuild (`rigs.face.build`, {edits['rebuild']:.2f} s). "
             f"Factorizations during the edits: {edits['factorizations_during_edits']}. "
-            "Goal: a weight edit re-solves in ≤ 10 ms.", "",
+            "Goal: a weight edit re-solves in ≤ 10 ms: its re-solve (nodes `net_maps` + "
+            f"`parametrize`) takes {_ms(edits['weight_resolve'])} ms; the rest of the edit is the "
+            "pose it triggers.", "",
             *_table(["edit", "ms", "of a rebuild", "main nodes (ms per edit)"], rows)]
 
 
@@ -218,7 +221,7 @@ def write(path: Path, machine: dict, results: list[dict], edits: dict, export: d
                   f"{p['unreached']} unreached components held at the fill value.", ""]
         rows = [["bind (rasterize, closest points, L, L + κBᵀB) + factorize (cholespy)", _ms(p["bind"])],
                 ["solve all 4 maps (u, v, radial, depth) in one call", _ms(p["solve4"])]]
-        if "error" not in edits:
+        if edits.get("label") == ict["label"]:
             rows.append(["re-solve after a weight edit (no refactorization), maps only",
                          _ms(edits["times"]["parametrization re-solve (4 maps)"])])
         lines += _table(["step", "ms"], rows, "---|---:")

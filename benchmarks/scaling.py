@@ -32,7 +32,7 @@ from facerig.solver import SparseCholesky
 from .cases import load_case, template_net
 from .timing import interleaved, peak_rss_mb, progress, timed
 
-BIND_PIECES = ("rasterize", "closest point", "Laplacian", "factorize")
+BIND_PIECES = ("rasterize", "AABB trees", "closest points", "Laplacian", "factorize")
 
 
 @contextlib.contextmanager
@@ -40,9 +40,10 @@ def bind_breakdown(acc: dict):
     """Time the pieces of :class:`facerig.binding.Binding` while inside.
 
     Wraps the names ``facerig.binding`` calls (``rasterize``,
-    ``SurfaceLocator``, ``polygon_laplacian``, ``SparseCholesky``) with
-    timers that add their seconds to ``acc[piece]``; the library is
-    untouched outside the ``with`` block.
+    ``SurfaceLocator`` — its tree build and its queries apart —
+    ``polygon_laplacian``, ``SparseCholesky``) with timers that add their
+    seconds to ``acc[piece]``; the library is untouched outside the ``with``
+    block.
     """
     names = {"rasterize": "rasterize", "polygon_laplacian": "Laplacian",
              "SparseCholesky": "factorize"}
@@ -57,10 +58,10 @@ def bind_breakdown(acc: dict):
 
     class TimedLocator(saved["SurfaceLocator"]):
         def __init__(self, *a, **k):
-            timer(super().__init__, "closest point")(*a, **k)
+            timer(super().__init__, "AABB trees")(*a, **k)
 
         def project(self, queries):
-            return timer(super().project, "closest point")(queries)
+            return timer(super().project, "closest points")(queries)
 
     try:
         for n, piece in names.items():
