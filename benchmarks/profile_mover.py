@@ -142,7 +142,8 @@ def edge_loop(mesh: PolyMesh, start: int, toward: int, limit: int | None = None,
 
 
 def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_every: int = 2,
-                  bag_depth: int = 12, anchor=(78.0, 5.3, 8.5)) -> Curvenet:
+                  bag_depth: int = 12, anchor=(95.0, 5.6, 9.5, 0.5, 1.5),
+                  far_loops=(0.25, 0.5, 0.75)) -> Curvenet:
     """The mouth net on the ICT neutral.
 
     ICT welds the lips to the mouth socket, so the lip seam is not a boundary
@@ -166,9 +167,13 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
         A spoke at every this many loop points.
     bag_depth : int
         Rings into the mouth socket for the bag loop (0: none).
-    anchor : (float, float, float)
-        The anchor loop's half-angle about the head (degrees) and its reach
-        above and below the mouth centre (cm).
+    anchor : (float, float, float, float, float)
+        The anchor loop: half-angle about the head (degrees), reach above and
+        below the mouth centre (cm), superellipse exponent, extra lift beside
+        the eyes (cm).
+    far_loops : sequence of float
+        Loops between the outer mouth loop and the anchor, as fractions of
+        the way out.
 
     Returns
     -------
@@ -244,16 +249,21 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
         rings.append(pid)
     # The anchor loop sits in skin the mouth leaves still: under the eyes, in
     # front of the ears, down the neck. It wraps round the head, so it is
-    # placed by rays from a vertical axis rather than in the front view;
-    # one more loop halfway keeps the spokes' spacing even.
+    # placed by rays from a vertical axis rather than in the front view,
+    # squared off (superellipse) to reach behind the jaw and down the neck,
+    # lifted above the cheekbones beside the eyes; loops in between keep
+    # the gaps the gradients are interpolated across small.
     axis_z = 1.0
     last = net.rest_positions[rings[-1]]
     psi_in = np.arctan2(last[:, 0], last[:, 2] - axis_z)
-    psi_out = np.deg2rad(anchor[0]) * np.cos(phi)
-    y_out = centre[1] + np.where(up, anchor[1], anchor[2]) * np.sin(phi)
-    y_far = 0.5 * (last[:, 1] + y_out)
-    for name, (psi, yy) in {"loop_far": (0.5 * (psi_in + psi_out), y_far),
-                            "anchor": (psi_out, y_out)}.items():
+    box = anchor[3]                    # superellipse exponent: < 1 squares the loop off
+    cs, sn = np.cos(phi), np.sin(phi)
+    psi_out = np.deg2rad(anchor[0]) * np.sign(cs) * np.abs(cs) ** box
+    lift = anchor[4] * np.clip((np.abs(np.rad2deg(psi_out)) - 30.0) / 25.0, 0.0, 1.0)   # above the cheekbones
+    y_out = centre[1] + np.where(up, anchor[1] + lift, anchor[2]) * np.sign(sn) * np.abs(sn) ** box
+    far = {f"loop_far{k}": (psi_in + f * (psi_out - psi_in), last[:, 1] + f * (y_out - last[:, 1]))
+           for k, f in enumerate(far_loops)}
+    for name, (psi, yy) in {**far, "anchor": (psi_out, y_out)}.items():
         P = around_project(mesh, psi, yy, axis_z, face_ok)
         if np.isnan(P).any():
             raise RuntimeError(f"loop {name} misses the head")
@@ -308,14 +318,22 @@ def sculpt_gradients(mesh: PolyMesh, posed: np.ndarray) -> np.ndarray:
     return np.stack([e1, e2, n], -1) @ np.linalg.inv(np.stack([r1, r2, rn / ra[:, None]], -1))
 
 
-def fidelity(mesh: PolyMesh, net: Curvenet):
-    """Errors of the Profile Mover and of harmonic interpolation on each sculpt."""
-    t0 = time.perf_counter()
+NET_VARIANTS = (
+    ("default (bag 12 rings, 3 far loops, squared anchor)", {}),
+    ("mouth bag 16 rings deep", {"bag_depth": 16}),
+    ("mouth bag 20 rings deep", {"bag_depth": 20}),
+    ("one far loop", {"far_loops": (0.5,)}),
+    ("elliptic anchor under the cheeks (in moving skin)", {"anchor": (78.0, 5.3, 8.5, 1.0, 0.0),
+                                                            "far_loops": (0.5,)}),
+    ("24 spokes", {"spoke_every": 1}),
+)
+
+
+def fidelity(mesh: PolyMesh, net: Curvenet, with_oracle: bool = True):
+    """Errors of the Profile Mover (both cross modes), of harmonic interpolation
+    and (optionally) of the solves fed the sculpt's own gradients, per sculpt."""
     binding = Binding(mesh, net)
-    t_bind = time.perf_counter() - t0
-    t0 = time.perf_counter()
     mover = ProfileMover(mesh, net, binding=binding)
-    t_pre = time.perf_counter() - t0
     paper = ProfileMover(mesh, net, binding=binding, cross="width")
     rest_c = net.rest_positions
     face = mesh.components == mesh.components[net.bindings()[1][0, 0]]
@@ -329,15 +347,17 @@ def fidelity(mesh: PolyMesh, net: Curvenet):
         moved = face & (disp > 0.05 * disp[face].max())
         scale = disp[moved].mean()
         row = {"name": name, "moved": int(moved.sum()), "scale": scale}
-        oracle = mover.deform_with(posed, sculpt_gradients(mesh, sculpt)[binding.surface.face])
-        for key, x in (("harmonic", harm), ("mover", pm), ("paper", paper.deform(posed)), ("oracle", oracle)):
+        runs = [("harmonic", harm), ("mover", pm), ("paper", paper.deform(posed))]
+        if with_oracle:
+            runs.append(("oracle", mover.deform_with(posed, sculpt_gradients(mesh, sculpt)[binding.surface.face])))
+        for key, x in runs:
             e = np.linalg.norm(x - sculpt, axis=1) / scale
             row[key] = (e[moved].mean(), np.percentile(e[moved], 95))
             # what moves that should not: the still face points
             row[key + "_still"] = np.linalg.norm(x - mesh.points, axis=1)[face & ~moved].mean() / scale
         rows.append(row)
         shapes[name] = (sculpt, harm, pm, moved, scale)
-    return binding, mover, rows, shapes, t_bind, t_pre
+    return binding, rows, shapes
 
 
 def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
@@ -406,48 +426,92 @@ def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
     plt.close(fig)
 
 
-LOSSES = """Where the Profile Mover loses, and why (rows 2 and 4 of the picture):
+LOSSES = """Where and why (see the pictures; numbers from the tables above):
 
-- *mouthSmile_L*: the error that harmonic interpolation does not have sits on the
-  character's left temple, forehead and upper cheek, outside the anchor loop. The
-  smile moves skin up to the lower eyelid and the temple (its > 5 % region reaches
-  y = +3.6 cm, x = 9.2 cm), so the anchor loop is itself in moving skin; beyond it
-  the interpolated gradients are the anchor's (not the identity), and the position
-  solve integrates them across the rest of the head ('still' column). Displacement
-  interpolation only spreads the anchor's small displacement. Fix: the rig's
-  `radial` gate (DESIGN.md) so nothing beyond the mouth's reach moves, or an
-  anchor loop above the cheekbone (around the eyes).
-- *mouthClose* (and the cross-direction part of all four): the lips press together
-  with strong shear across the curves. Curve frames see the tangent exactly but
-  the cross direction only at intersections (`cross="affine"`) or not at all
-  (`cross="width"`, the paper's orthogonal frame), and the normal only through the
-  corner normals, which sit 10° (median) off the surface normal on this net (lip
-  roll, nostril sides). With the sculpt's own gradients (oracle column) the same
-  solves beat harmonic interpolation on all four sculpts, so the loss is in the
-  frames, not the solves. Fixes: the paper's two-sided cut-cell form (each side of
-  a curve its own frame: the lips are a hinge), more intersections along the lips
-  (lip border ↔ seam ties), and frames that take the cross direction from the
-  neighbouring curves along the whole span rather than only at intersections.
-- Not the mover's: samples of the inner spokes and of the mouth bag project onto
-  the teeth and gums (the binding takes the closest point on any component), so
-  those components count as reached and deform; the binding should project a
-  sample onto the component its curve is rooted on.
+- The anchor loop must sit in skin the sculpts leave still. With an elliptic anchor
+  under the cheeks (the 'in moving skin' row below) the smile moves the anchor
+  itself; beyond it the interpolated gradients are the anchor's, not the identity,
+  and the position solve integrates them over the temple and forehead, so the
+  mover lost mouthSmile_L badly. The default anchor is squared off to pass behind
+  the jaw, down the neck and above the cheekbones beside the eyes. In a rig the
+  `radial` gate of DESIGN.md does the same job.
+- mouthClose: the loss is inside the mouth (third column of the loss picture):
+  the back of the mouth socket, beyond the mouth bag loop, and the inner lips. No
+  curve reaches the deep socket, so its gradients are averages of the bag's and the
+  solve integrates them along the whole bag; harmonic interpolation only carries
+  the bag's displacement in. It is also the sculpt with the most shear across the
+  curves (the lips press and roll). Fixes: a curve at the back of the mouth bag
+  (the `depth` map's far end), or gate the socket by `depth`; and the paper's
+  two-sided cut-cell form, which makes the lip seam a hinge.
+- The frames: curve frames see the tangent exactly, the cross direction only at
+  intersections (`cross="affine"`) or not at all (`cross="width"`, the paper's
+  orthogonal frame with widths, which loses to harmonic on this net), and the
+  normal through corner normals that sit about 10° (median) off the surface normal
+  here (lip roll, nostril sides). The oracle column (the sculpt's own gradients at
+  the samples, same solves) is the ceiling of the single-sided form on this net.
+- The comparison depends on the net (last table): the mover wins the median on the
+  default net and most variants, but a deeper mouth bag helps harmonic
+  interpolation more (it pins the socket directly), and there the mover loses the
+  median, on mouthClose and jawOpen.
 """
+
+
+def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
+    """Where the Profile Mover is worse than harmonic interpolation: the mouth
+    from the front and from the character's left, coloured by the difference
+    of the two errors (red: the mover is worse), for the sculpts ``names``."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    tri, _ = mesh.triangles
+    P = mesh.points
+    c = P[tri].mean(1)
+    face = mesh.components[tri[:, 0]] == mesh.components[shapes[names[0]][3].nonzero()[0][0]]
+    cmap = plt.get_cmap("RdBu_r")
+    light = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
+    fig = plt.figure(figsize=(13, 4.2 * len(names)), dpi=90)
+    fig.subplots_adjust(left=0.0, right=0.88, bottom=0.0, top=0.93, wspace=0.0, hspace=0.12)
+    for i, name in enumerate(names):
+        sculpt, harm, pm, moved, scale = shapes[name]
+        diff = (np.linalg.norm(pm - sculpt, axis=1) - np.linalg.norm(harm - sculpt, axis=1)) / scale
+        box = face & (c[:, 1] > -8) & (c[:, 1] < 0)
+        for j, (view, keep) in enumerate((
+                ("front", box & (c[:, 2] > 7.0) & (np.abs(c[:, 0]) < 5.5)),
+                ("left side", box & (c[:, 0] > 0.0) & (c[:, 2] > 4)),
+                ("inside: left half from the midline", box & (c[:, 0] > 0.05) & (c[:, 2] > 4)))):
+            V = sculpt[tri[keep]]
+            nrm = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-30
+            lt = (light, np.array([1.0, 0.3, 0.3]), np.array([-1.0, 0.3, 0.3]))[j]
+            shade = 0.45 + 0.55 * np.abs(nrm @ (lt / np.linalg.norm(lt)))
+            col = cmap(0.5 + 0.5 * np.clip(diff[tri[keep]].mean(1) / 0.3, -1, 1))
+            col[:, :3] *= shade[:, None]
+            # the view axis is the second plot axis: -z from the front, -x from the left
+            V3 = (np.stack([V[..., 0], -V[..., 2], V[..., 1]], -1),
+                  np.stack([-V[..., 2], -V[..., 0], V[..., 1]], -1),
+                  np.stack([V[..., 2], V[..., 0], V[..., 1]], -1))[j]
+            ax = fig.add_subplot(len(names), 3, 3 * i + j + 1, projection="3d")
+            ax.add_collection3d(Poly3DCollection(V3, facecolors=col, edgecolors="none"))
+            lim = ((-5.5, 5.5), (-13.5, -2.5), (2.5, 13.5))[j]
+            ax.set_xlim(*lim)
+            ax.set_ylim(-14, 14)
+            ax.set_zlim(-8.5, 0.5)
+            ax.set_box_aspect((11, 2, 9), zoom=1.3)
+            ax.view_init(elev=0, azim=-90)
+            ax.set_proj_type("ortho")
+            ax.set_axis_off()
+            ax.set_title(f"{name}, {view}", fontsize=10)
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(-0.3, 0.3))
+    fig.colorbar(sm, cax=fig.add_axes([0.9, 0.25, 0.02, 0.5]),
+                 label="(mover error − harmonic error) / sculpt's mean displacement; red: mover worse")
+    fig.savefig(path)
+    plt.close(fig)
 
 
 # ---------------------------------------------------------------------------
 # timing
-
-
-def median_time(fn, repeat: int) -> float:
-    """Median wall time of ``repeat`` calls (after one warm-up call)."""
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
 
 
 def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None) -> dict:
@@ -465,20 +529,80 @@ def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None
         rng = np.random.default_rng(0)
         C = C + 0.05 * mesh.mean_edge_length() * rng.normal(size=C.shape)
     rhs = np.random.default_rng(1).normal(size=(mesh.n_points, 12))
-    # Interleave the two measurements so drifts in machine load hit both.
+    # Alternate the two, call by call, so drifts in machine load hit both alike.
     t_solve, t_deform = [], []
-    for _ in range(3):
-        t_solve.append(median_time(lambda: binding.factor.solve(rhs), repeat))
-        t_deform.append(median_time(lambda: mover.deform(C), repeat))
+    binding.factor.solve(rhs)
+    mover.deform(C)
+    for _ in range(3 * repeat):
+        t0 = time.perf_counter()
+        binding.factor.solve(rhs)
+        t1 = time.perf_counter()
+        mover.deform(C)
+        t2 = time.perf_counter()
+        t_solve.append(t1 - t0)
+        t_deform.append(t2 - t1)
     ts, td = float(np.median(t_solve)), float(np.median(t_deform))
     return {"label": label, "points": mesh.n_points, "samples": binding.raster.n_samples,
             "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts, "deform": td,
             "ratio": td / ts}
 
 
+def fidelity_section(mesh: PolyMesh, net: Curvenet, landmarks: dict) -> list[str]:
+    """Run the fidelity study on the ICT sculpts; write its pictures; return its Markdown lines."""
+    binding, rows, shapes = fidelity(mesh, net)
+    kinds = net.point_kinds()
+    lines = [
+        "## Fidelity on the ICT-FaceKit sculpts", "",
+        f"Net (`ict_mouth_net`): lip seam (the mesh's edge loop through the landmarks), loops "
+        f"{', '.join(c.name for c in net.curves if c.closed and c.name != 'lip_seam')}, "
+        f"{sum(c.name.startswith('spoke') for c in net.curves)} spokes; "
+        f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
+        f"{binding.raster.n_samples} samples; κ = {binding.kappa:.3g}; "
+        f"{len(binding.unreached)} unreached components held at rest.", "",
+        "Error = |reconstruction − sculpt| over the face points the sculpt moves (> 5 % of its "
+        "largest displacement), divided by the sculpt's mean displacement there. Harmonic = "
+        "`binding.solve(S @ (posed − rest))` added to rest, same net and factor. "
+        "'still' = mean motion of the face points the sculpt leaves (≤ 5 %), same units.", "",
+        "Profile Mover = `ProfileMover(..., cross=\"affine\")` (default: the cross direction "
+        "mapped by each intersection corner's affine map); paper widths = `cross=\"width\"` "
+        "(the paper's orthogonal frame with width ratio w/w̆).", "",
+        "Oracle = the same two solves fed the sculpt's own deformation gradients at the samples "
+        "(`deform_with`): what perfect frames would give with this net and the single-sided form.", "",
+        "| sculpt | moved pts | mean disp (cm) | harmonic mean / p95 | paper widths mean / p95 "
+        "| Profile Mover mean / p95 | oracle F mean / p95 | still: harmonic / paper / mover |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['name']} | {r['moved']} | {r['scale']:.3f} | "
+                     + " | ".join(f"{r[k][0]:.3f} / {r[k][1]:.3f}" for k in ("harmonic", "paper", "mover", "oracle"))
+                     + f" | {r['harmonic_still']:.3f} / {r['paper_still']:.3f} / {r['mover_still']:.3f} |")
+    med = {k: np.median([r[k][0] for r in rows]) for k in ("harmonic", "paper", "mover", "oracle")}
+    lines += ["", f"Median of the means over the four sculpts: harmonic {med['harmonic']:.3f}, "
+              f"paper widths {med['paper']:.3f}, Profile Mover {med['mover']:.3f}, oracle F {med['oracle']:.3f}.",
+              "", "![ICT](profile_mover_ict.png)", ""]
+    picture(mesh, net, shapes, RESULTS / "profile_mover_ict.png")
+    losing = [r["name"] for r in rows if r["mover"][0] > r["harmonic"][0]]
+    if losing:
+        loss_picture(mesh, shapes, losing, RESULTS / "profile_mover_ict_loss.png")
+        lines += [f"Sculpts where the Profile Mover loses: {', '.join(losing)}.", "",
+                  "![where it loses](profile_mover_ict_loss.png)", ""]
+    lines += [LOSSES, "", "### How much the comparison depends on the net", "",
+              "Medians of the four means on variants of `ict_mouth_net` (same protocol):", "",
+              "| net | harmonic | paper widths | Profile Mover |", "|---|---:|---:|---:|"]
+    for label, kw in NET_VARIANTS:
+        v = ict_mouth_net(mesh, landmarks, **kw)
+        _, vrows, _ = fidelity(mesh, v, with_oracle=False)
+        vm = {k: np.median([r[k][0] for r in vrows]) for k in ("harmonic", "paper", "mover")}
+        lines.append(f"| {label} | {vm['harmonic']:.3f} | {vm['paper']:.3f} | {vm['mover']:.3f} |")
+    lines.append("")
+    print("\n".join(lines[-12:]))
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the 200k mesh")
+    ap.add_argument("--timing-only", action="store_true",
+                    help="skip the fidelity study; rewrite only the timing table")
     args = ap.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
     repeat = 5 if args.quick else 15
@@ -491,40 +615,14 @@ def main(argv=None) -> int:
         mesh = read_mesh(ICT / "generic_neutral_mesh.obj")
         landmarks = json.loads((ICT / "landmarks.json").read_text())
         net = ict_mouth_net(mesh, landmarks)
-        binding, mover, rows, shapes, t_bind, t_pre = fidelity(mesh, net)
-        kinds = net.point_kinds()
-        lines += [
-            "## Fidelity on the ICT-FaceKit sculpts", "",
-            f"Net: lip seam (the mesh's edge loop through the landmarks), lip border, two loops, an "
-            f"anchor loop, {sum(c.name.startswith('spoke') for c in net.curves)} spokes; "
-            f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
-            f"{binding.raster.n_samples} samples; κ = {binding.kappa:.3g}; "
-            f"{len(binding.unreached)} unreached components held at rest.", "",
-            "Error = |reconstruction − sculpt| over the face points the sculpt moves (> 5 % of its "
-            "largest displacement), divided by the sculpt's mean displacement there. Harmonic = "
-            "`binding.solve(S @ (posed − rest))` added to rest, same net and factor. "
-            "'still' = mean motion of the face points the sculpt leaves (≤ 5 %), same units.", "",
-            "Profile Mover = `ProfileMover(..., cross=\"affine\")` (default: the cross direction "
-            "mapped by each intersection corner's affine map); paper widths = `cross=\"width\"` "
-            "(the paper's orthogonal frame with width ratio w/w̆).", "",
-            "Oracle = the same two solves fed the sculpt's own deformation gradients at the samples "
-            "(`deform_with`): what perfect frames would give with this net and the single-sided form.", "",
-            "| sculpt | moved pts | mean disp (cm) | harmonic mean / p95 | paper widths mean / p95 "
-            "| Profile Mover mean / p95 | oracle F mean / p95 | still: harmonic / paper / mover |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|"]
-        for r in rows:
-            lines.append(f"| {r['name']} | {r['moved']} | {r['scale']:.3f} | "
-                         + " | ".join(f"{r[k][0]:.3f} / {r[k][1]:.3f}" for k in ("harmonic", "paper", "mover", "oracle"))
-                         + f" | {r['harmonic_still']:.3f} / {r['paper_still']:.3f} / {r['mover_still']:.3f} |")
-        med = {k: np.median([r[k][0] for r in rows]) for k in ("harmonic", "paper", "mover", "oracle")}
-        lines += ["", f"Median of the means over the four sculpts: harmonic {med['harmonic']:.3f}, "
-                  f"paper widths {med['paper']:.3f}, Profile Mover {med['mover']:.3f}, oracle F {med['oracle']:.3f}.",
-                  "", LOSSES,
-                  "", "![ICT](profile_mover_ict.png)", ""]
-        picture(mesh, net, shapes, RESULTS / "profile_mover_ict.png")
-        print("\n".join(lines[-12:]))
+        if args.timing_only:
+            old = (RESULTS / "profile_mover.md").read_text().split("## Per-frame cost")[0]
+            lines = old.rstrip("\n").split("\n") + [""]
+        else:
+            lines += fidelity_section(mesh, net, landmarks)
         ict_pose = net.points_on(read_mesh(ICT / "mouthSmile_L.obj").points)
         timing.append(timing_row("ICT head (mouthSmile_L pose)", mesh, net, repeat, ict_pose))
+
     try:
         from rigs.default_face import default_face
         sizes = (5000, 50000) if args.quick else (5000, 50000, 200000)
@@ -538,8 +636,8 @@ def main(argv=None) -> int:
     lines += ["## Per-frame cost", "",
               "`deform` = one frame (frames from the net, 9-column solve for F, 3-column solve for "
               "positions); `solve ×12` = `binding.factor.solve` of one (N, 12) right-hand side on the "
-              "same factor; ratio = deform / solve ×12 (goal ≤ 1.5). Medians of 3 × "
-              f"{repeat} runs, interleaved. Bind = `Binding(...)` (raster, closest points, Laplacian, "
+              "same factor; ratio = deform / solve ×12 (goal ≤ 1.5). Medians of "
+              f"{3 * repeat} runs of each, alternating call by call. Bind = `Binding(...)` (raster, closest points, Laplacian, "
               "factorization); factor = refactorizing its matrix alone; precompute = `ProfileMover(..., "
               "binding=...)`.", "",
               "| mesh | points | samples | bind (s) | factor (s) | precompute (s) | solve ×12 (ms) | deform (ms) | ratio |",

@@ -99,9 +99,16 @@ FLAT_CORNER = np.deg2rad(170.0)
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors and norms of (…, 3) vectors (zero vectors give NaN)."""
-    n = np.linalg.norm(v, axis=-1)
+    n = np.sqrt(np.einsum("...d,...d->...", v, v))
     with np.errstate(invalid="ignore", divide="ignore"):
         return v / n[..., None], n
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (K, 3) arrays (faster than ``np.cross`` here)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -116,16 +123,16 @@ def _perpendicular(t: np.ndarray) -> np.ndarray:
     their least-aligned axis)."""
     e = np.zeros_like(t)
     e[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
-    return _unit(np.cross(e, t))[0]
+    return _unit(_cross(e, t))[0]
 
 
 def _apply_min_rotation(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b``."""
-    w = np.cross(a, b)
+    w = _cross(a, b)
     c = np.einsum("kd,kd->k", a, b)
     flip = c < -1.0 + 1e-12
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = (c[:, None] * v + np.cross(w, v)
+        out = (c[:, None] * v + _cross(w, v)
                + w * (np.einsum("kd,kd->k", w, v) / (1.0 + c))[:, None])
     if flip.any():
         out[flip] = np.einsum("kij,kj->ki", _min_rotation(a[flip], b[flip]), v[flip])
@@ -134,7 +141,7 @@ def _apply_min_rotation(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarr
 
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K, 3, 3) smallest rotations taking unit vectors ``a`` to unit vectors ``b``."""
-    v = np.cross(a, b)
+    v = _cross(a, b)
     c = np.einsum("kd,kd->k", a, b)
     flip = c < -1.0 + 1e-12
     # I + [v]× + [v]×²/(1+c) = c I + [v]× + v vᵀ/(1+c), since [v]×² = v vᵀ − |v|² I.
@@ -145,7 +152,7 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         # Opposite vectors: a half turn about any axis perpendicular to a.
         af = a[flip]
         e = np.eye(3)[np.argmin(np.abs(af), axis=1)]
-        ax, _ = _unit(np.cross(af, e))
+        ax, _ = _unit(_cross(af, e))
         R[flip] = 2.0 * ax[:, :, None] * ax[:, None, :] - np.eye(3)
     return R
 
@@ -388,7 +395,7 @@ class _NetFrames:
         cross-product norm, branch normal and the paper's width, for control points ``C``."""
         bt, bl = _unit(self.Br @ C)
         nxt, prv = self.next, self.prev
-        m, cn = _unit(np.cross(bt, bt[nxt]))
+        m, cn = _unit(_cross(bt, bt[nxt]))
         if len(self.flat):
             pair = m[self.flat_pair]                     # (flat, 2, 3): corners prev[i]→i and next[i]→…
             m[self.flat], _ = _unit(np.einsum("fk,fkd->fd", self.flat_use, pair))
@@ -403,7 +410,7 @@ class _NetFrames:
         vectors and its normal) inverted, for the affine cross direction."""
         bt, bl, m, _, bn, bw = self._branches(X)
         self.rest_bl, self.rest_bw = bl, bw
-        self.rest_cross = np.cross(bn, bt)
+        self.rest_cross = _cross(bn, bt)
         v = bt * bl[:, None]
         corner = np.stack([v, v[self.next], m], axis=-1)
         valid = ~flat
@@ -444,7 +451,7 @@ class _NetFrames:
                    + self.corner_use[:, 1:] * np.einsum("bij,bj->bi", Fc[self.prev], self.rest_cross))
             img /= self.corner_use.sum(axis=1, keepdims=True)
             coords = np.stack([np.einsum("bd,bd->b", img, bt),
-                               np.einsum("bd,bd->b", img, np.cross(bn, bt)),
+                               np.einsum("bd,bd->b", img, _cross(bn, bt)),
                                np.einsum("bd,bd->b", img, bn)], axis=1)
         else:
             coords = np.zeros((self.nb, 3))
@@ -464,7 +471,7 @@ class _NetFrames:
         prev_v = np.roll(ref, 1, axis=0)
         prev_v[self.first_pos] = bn[self.span_start]
         carried = _apply_min_rotation(prev_t, tk, prev_v)
-        dpsi = np.arctan2(np.einsum("kd,kd->k", np.cross(ref, carried), tk),
+        dpsi = np.arctan2(np.einsum("kd,kd->k", _cross(ref, carried), tk),
                           np.einsum("kd,kd->k", ref, carried))
         total = np.cumsum(dpsi)
         psi = total - (total - dpsi)[self.seg_begin]
@@ -472,14 +479,14 @@ class _NetFrames:
         if len(self.has_end):
             last = self.last_pos
             u_last = (np.cos(psi[last])[:, None] * ref[last]
-                      + np.sin(psi[last])[:, None] * np.cross(tk[last], ref[last]))
+                      + np.sin(psi[last])[:, None] * _cross(tk[last], ref[last]))
             te = -bt[self.span_end[self.has_end]]
             ue = _apply_min_rotation(tk[last], te, u_last)
             nb = bn[self.span_end[self.has_end]]
-            theta[self.has_end] = np.arctan2(np.einsum("kd,kd->k", ue, np.cross(nb, te)),
+            theta[self.has_end] = np.arctan2(np.einsum("kd,kd->k", ue, _cross(nb, te)),
                                              np.einsum("kd,kd->k", ue, nb))
         phi = psi + theta[self.span] * self.frac
-        nk = np.cos(phi)[:, None] * ref + np.sin(phi)[:, None] * np.cross(tk, ref)
+        nk = np.cos(phi)[:, None] * ref + np.sin(phi)[:, None] * _cross(tk, ref)
         # Cross coordinates in the curve's direction: a backward branch's
         # frame has t and n × t reversed, which flips the normal component.
         ca = coords[self.span_start] * np.stack([np.ones_like(self.span_sign), np.ones_like(self.span_sign),
@@ -560,7 +567,7 @@ class ProfileMover:
         self._frames = _NetFrames(curvenet, binding, cross)
         t, length, n, _ = self._frames.evaluate(self.rest_controls)
         self._rest_t, self._rest_l = t, length
-        self._rest_frame = np.stack([t, np.cross(n, t), n], axis=-1)
+        self._rest_frame = np.stack([t, _cross(n, t), n], axis=-1)
         self._rest_samples = binding.raster.samples
         # Each sample's rest offset from its closest surface point.
         self._offset = self._rest_samples - binding.B @ self.rest_points
@@ -620,7 +627,7 @@ class ProfileMover:
         k = fr.framed
         if len(k):
             tk, nk, ck, sk = t[k], n[k], cross[k], stretch[k]
-            side = ck[:, :1] * tk + ck[:, 1:2] * np.cross(nk, tk) + ck[:, 2:] * nk
+            side = ck[:, :1] * tk + ck[:, 1:2] * _cross(nk, tk) + ck[:, 2:] * nk
             # Normal scale √(l w): the area ratio's square root (w is the cross
             # image's part perpendicular to t).
             up = np.sqrt(np.abs(sk * ck[:, 1]))[:, None] * nk
