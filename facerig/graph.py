@@ -120,8 +120,11 @@ def _is_real(v: Any) -> bool:
 
 
 def _is_array(v: Any, ndim: int | None = None, tail: tuple[int, ...] = ()) -> bool:
+    # Numbers and bools only: a string or object array from a tampered
+    # sidecar must be refused on load, not fail deep inside a compute.
     return (
         isinstance(v, np.ndarray)
+        and v.dtype.kind in "biufc"
         and (ndim is None or v.ndim == ndim)
         and v.shape[v.ndim - len(tail):] == tail
     )
@@ -133,7 +136,7 @@ for _t in (
     PortType("int", lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool), "an integer", int),
     PortType("bool", lambda v: isinstance(v, (bool, np.bool_)), "a bool", bool),
     PortType("str", lambda v: isinstance(v, str), "a string"),
-    PortType("array", _is_array, "a numpy array"),
+    PortType("array", _is_array, "a numeric numpy array"),
     PortType("points", lambda v: _is_array(v, 2, (3,)), "an (N, 3) numpy array"),
     PortType("matrix", lambda v: _is_array(v, 2, (4, 4)), "a (4, 4) numpy array"),
     PortType("transforms", lambda v: _is_array(v, 3, (4, 4)), "a (J, 4, 4) numpy array"),

@@ -413,9 +413,16 @@ def test_rig_missing_npz(saved_rig):
         Rig.load(saved_rig)
 
 
-def test_rig_npz_with_object_array_refused(saved_rig):
+def _tamper(saved_rig, value) -> None:
+    """Replace the rig's one saved array with ``value``, under the same key."""
     sidecar = saved_rig.parent / (saved_rig.name + ".npz")
-    np.savez(sidecar, **{"s.x": np.array([{"evil": 1}, None], dtype=object)})
+    with np.load(sidecar) as z:
+        (key,) = z.files
+    np.savez(sidecar, **{key: value})
+
+
+def test_rig_npz_with_object_array_refused(saved_rig):
+    _tamper(saved_rig, np.array([{"evil": 1}, None], dtype=object))
     with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays.*(pickle|Object)"):
         Rig.load(saved_rig)
 
@@ -426,10 +433,10 @@ def test_rig_npz_garbage(saved_rig):
         Rig.load(saved_rig)
 
 
-def test_rig_npz_wrong_array_type(saved_rig):
-    np.savez(saved_rig.parent / (saved_rig.name + ".npz"), **{"s.x": np.array(["a", "b"])})
-    with pytest.raises(FormatError, match="r.rig.json"):
-        Rig.load(saved_rig).pose()
+def test_rig_npz_array_of_wrong_type(saved_rig):
+    _tamper(saved_rig, np.array(["a", "b"]))
+    with pytest.raises(FormatError, match=r"r\.rig\.json: graph value s\.x"):
+        Rig.load(saved_rig)
 
 
 @pytest.mark.parametrize("edit, message", [
