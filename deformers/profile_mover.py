@@ -91,6 +91,8 @@ CROSS_MODES = ("affine", "width")
 #: A corner between consecutive branches wider than this is treated as flat
 #: (a T-junction): its cross product is too short, or points into the surface.
 FLAT_CORNER = np.deg2rad(170.0)
+#: ... and one narrower than this as degenerate (curves leaving together).
+SHARP_CORNER = np.deg2rad(10.0)
 
 
 # ---------------------------------------------------------------------------
@@ -219,84 +221,35 @@ class _NetFrames:
                 f"curve '{net.curves[k].name}': its rest samples collapse (consecutive samples "
                 "at the same place); move its control points apart")
 
-        # Branches: every curve leaving an intersection, as a stencil row
-        # (a point one sample spacing along the curve) minus the intersection.
-        br_point, br_curve, br_param, br_dir = [], [], [], []
-        br_rows = []
-        for k, (c, spline, sl) in enumerate(zip(net.curves, splines, raster.slices)):
-            n_pts = len(c.points)
-            count = sl.stop - sl.start
-            par, arc = curve_arc[k]
-            spacing = arc[-1] / (count if c.closed else count - 1)
-            for j, p in enumerate(c.points):
-                if kinds[p] != "intersection":
-                    continue
-                for direction in (+1, -1):
-                    if not c.closed and not 0 <= j + direction <= n_pts - 1:
-                        continue
-                    seg = j if direction > 0 else (j - 1) % spline.n_segments
-                    seg_len = np.interp(seg + 1.0, par, arc) - np.interp(float(seg), par, arc)
-                    delta = min(0.5, spacing / seg_len)
-                    s = (j + direction * delta) % spline.n_segments if c.closed else j + direction * delta
-                    sidx, sw = spline.stencil(np.array([s]))
-                    row = np.zeros(net.n_points)
-                    np.add.at(row, np.asarray(c.points)[sidx[0]], sw[0])
-                    row[p] -= 1.0
-                    br_rows.append(row)
-                    br_point.append(p)
-                    br_curve.append(k)
-                    br_param.append(j)
-                    br_dir.append(direction)
-        nb = len(br_rows)
-        self.nb = nb
-        br_point = np.asarray(br_point, dtype=np.int64)
-        br_curve = np.asarray(br_curve, dtype=np.int64)
-        self.Br = sp.csr_matrix(np.array(br_rows).reshape(nb, net.n_points))
-
-        # Counter-clockwise order of the branches about each intersection's rest surface normal.
-        self.next = np.arange(nb)
-        self.prev = np.arange(nb)
-        flat = np.zeros(nb, dtype=bool)           # corner (i, next[i]) is flat
-        if nb:
-            _, vids, bw = net.bindings()
-            normals = np.einsum("pk,pkd->pd", bw, mesh.vertex_normals()[vids])
-            v = self.Br @ X
-            for p in np.unique(br_point):
-                ids = np.flatnonzero(br_point == p)
-                names = sorted({net.curves[int(k)].name for k in br_curve[ids]})
-                N, _ = _unit(normals[p])
-                if not np.isfinite(N).all():
-                    raise CurvenetError(f"intersection point {p} (curves {', '.join(names)}) "
-                                        "has no surface normal")
-                e1, _ = _unit(np.cross(N, np.eye(3)[np.argmin(np.abs(N))]))
-                e2 = np.cross(N, e1)
-                vp = v[ids] - np.outer(v[ids] @ N, N)
-                if (np.linalg.norm(vp, axis=1) <= 1e-6 * np.linalg.norm(v[ids], axis=1)).any():
-                    bad = net.curves[int(br_curve[ids][np.argmin(np.linalg.norm(vp, axis=1))])].name
-                    raise CurvenetError(f"curve '{bad}' leaves intersection point {p} along the "
-                                        "surface normal; its direction on the surface is undefined")
-                ang = np.arctan2(vp @ e2, vp @ e1)
-                order = np.argsort(ang)
-                ids, ang = ids[order], ang[order]
-                gap = (np.roll(ang, -1) - ang) % (2 * np.pi)
-                if (gap < 1e-6).any():
-                    i = int(np.argmin(gap))
-                    a, b = (net.curves[int(br_curve[x])].name for x in (ids[i], ids[(i + 1) % len(ids)]))
-                    raise CurvenetError(f"curves '{a}' and '{b}' leave intersection point {p} in the "
-                                        "same direction; their corner has no normal")
-                self.next[ids] = np.roll(ids, -1)
-                self.prev[ids] = np.roll(ids, 1)
-                flat[ids] = gap > FLAT_CORNER
-        # A flat corner takes the mean of its neighbouring corners' normals.
-        self.flat = np.flatnonzero(flat)
-        left, right = self.prev[self.flat], self.next[self.flat]
-        self.flat_pair = np.stack([left, right], axis=1)
-        both = flat[left] & flat[right]
-        if both.any():
-            p = int(br_point[self.flat[both][0]])
-            raise CurvenetError(f"intersection point {p}: two neighbouring corners are flat; "
-                                "its curves meet along one line and give it no normal")
-        self.flat_use = np.stack([~flat[left], ~flat[right]], axis=1).astype(float)
+        # An intersection whose branches all line up (curves meeting
+        # tangentially, e.g. upper and lower lip seams at a mouth corner) has no
+        # corner to take a normal from: it is treated as a regular point, and
+        # the curves through it are framed from their other intersections.
+        _, vids, bwts = net.bindings()
+        normals = np.einsum("pk,pkd->pd", bwts, mesh.vertex_normals()[vids])
+        while True:
+            br_point, br_curve, br_param, br_dir, Br = self._branch_rows(net, kinds, splines, raster, curve_arc)
+            nxt, prv, flat = self._sort_branches(net, Br @ X, br_point, br_curve, normals)
+            dead = [int(p) for p in np.unique(br_point) if flat[br_point == p].all()]
+            if not dead:
+                break
+            for p in dead:
+                kinds[p] = "regular"
+        nb = len(br_point)
+        self.nb, self.Br, self.next, self.prev = nb, Br, nxt, prv
+        # Each branch takes its frame from the nearest proper corner on either
+        # side: its own two corners, unless one is degenerate (nearly 0° or
+        # 180°: curves leaving together, a T-junction). Branches leaving
+        # together thus share one frame, whatever order round-off puts them in.
+        self.side = np.zeros((nb, 2), dtype=np.int64)
+        for i in range(nb):
+            k = prv[i]
+            while flat[k]:
+                k = prv[k]
+            j = i
+            while flat[j]:
+                j = nxt[j]
+            self.side[i] = k, j
 
         # Spans: runs of samples transported from one intersection branch
         # (and, if there is one, corrected to the next).
@@ -383,29 +336,93 @@ class _NetFrames:
         self.seg_begin = (np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K
                           else np.zeros(0, dtype=np.int64))
         if nb:
-            self._set_rest(X, flat, br_point)
+            self._set_rest(X, flat)
         rest_n = self.evaluate(X)[2][self.framed]
         bad = ~np.isfinite(rest_n).all(axis=1)
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
             raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
 
+    @staticmethod
+    def _branch_rows(net, kinds, splines, raster, curve_arc):
+        """Every curve leaving an intersection, as a stencil row (a point one
+        sample spacing along the curve) minus the intersection."""
+        br_point, br_curve, br_param, br_dir, rows = [], [], [], [], []
+        for k, (c, spline, sl) in enumerate(zip(net.curves, splines, raster.slices)):
+            n_pts = len(c.points)
+            count = sl.stop - sl.start
+            par, arc = curve_arc[k]
+            spacing = arc[-1] / (count if c.closed else count - 1)
+            for j, p in enumerate(c.points):
+                if kinds[p] != "intersection":
+                    continue
+                for direction in (+1, -1):
+                    if not c.closed and not 0 <= j + direction <= n_pts - 1:
+                        continue
+                    seg = j if direction > 0 else (j - 1) % spline.n_segments
+                    seg_len = np.interp(seg + 1.0, par, arc) - np.interp(float(seg), par, arc)
+                    delta = min(0.5, spacing / seg_len)
+                    s = (j + direction * delta) % spline.n_segments if c.closed else j + direction * delta
+                    sidx, sw = spline.stencil(np.array([s]))
+                    row = np.zeros(net.n_points)
+                    np.add.at(row, np.asarray(c.points)[sidx[0]], sw[0])
+                    row[p] -= 1.0
+                    rows.append(row)
+                    br_point.append(p)
+                    br_curve.append(k)
+                    br_param.append(j)
+                    br_dir.append(direction)
+        Br = sp.csr_matrix(np.array(rows).reshape(len(rows), net.n_points))
+        return (np.asarray(br_point, dtype=np.int64), np.asarray(br_curve, dtype=np.int64),
+                br_param, br_dir, Br)
+
+    @staticmethod
+    def _sort_branches(net, v, br_point, br_curve, normals):
+        """Counter-clockwise order of the branches about each intersection's rest
+        surface normal: next and previous branch, and which corners
+        ``(i, next[i])`` are degenerate (narrower than ``SHARP_CORNER`` or wider
+        than ``FLAT_CORNER``)."""
+        nb = len(br_point)
+        nxt, prv = np.arange(nb), np.arange(nb)
+        flat = np.zeros(nb, dtype=bool)
+        for p in np.unique(br_point):
+            ids = np.flatnonzero(br_point == p)
+            names = sorted({net.curves[int(k)].name for k in br_curve[ids]})
+            N, _ = _unit(normals[p])
+            if not np.isfinite(N).all():
+                raise CurvenetError(f"intersection point {p} (curves {', '.join(names)}) "
+                                    "has no surface normal")
+            e1, _ = _unit(np.cross(N, np.eye(3)[np.argmin(np.abs(N))]))
+            e2 = np.cross(N, e1)
+            vp = v[ids] - np.outer(v[ids] @ N, N)
+            if (np.linalg.norm(vp, axis=1) <= 1e-6 * np.linalg.norm(v[ids], axis=1)).any():
+                bad = net.curves[int(br_curve[ids][np.argmin(np.linalg.norm(vp, axis=1))])].name
+                raise CurvenetError(f"curve '{bad}' leaves intersection point {p} along the "
+                                    "surface normal; its direction on the surface is undefined")
+            ang = np.arctan2(vp @ e2, vp @ e1)
+            order = np.argsort(ang, kind="stable")
+            ids, ang = ids[order], ang[order]
+            gap = (np.roll(ang, -1) - ang) % (2 * np.pi)
+            nxt[ids] = np.roll(ids, -1)
+            prv[ids] = np.roll(ids, 1)
+            flat[ids] = (gap > FLAT_CORNER) | (gap < SHARP_CORNER)
+        return nxt, prv, flat
+
     def _branches(self, C: np.ndarray):
         """Per-branch tangent, length, corner normal (corner ``(i, next[i])``), corner
         cross-product norm, branch normal and the paper's width, for control points ``C``."""
         bt, bl = _unit(self.Br @ C)
-        nxt, prv = self.next, self.prev
+        nxt = self.next
         m, cn = _unit(_cross(bt, bt[nxt]))
-        if len(self.flat):
-            pair = m[self.flat_pair]                     # (flat, 2, 3): corners prev[i]→i and next[i]→…
-            m[self.flat], _ = _unit(np.einsum("fk,fkd->fd", self.flat_use, pair))
-        u = m + m[prv]
+        left, right = self.side[:, 0], self.side[:, 1]
+        u = m[left] + m[right]
         u -= np.einsum("bd,bd->b", u, bt)[:, None] * bt
         bn, _ = _unit(u)
-        bw = bl + 0.5 * (cn * (bl[nxt] - bl) + cn[prv] * (bl[prv] - bl))
+        # w± = l_i + |c|(l_± − l_i), l_± the far branch of the corner on each side.
+        bw = bl + 0.5 * (cn[right] * (bl[nxt[right]] - bl) + cn[left] * (bl[left] - bl))
         return bt, bl, m, cn, bn, bw
 
-    def _set_rest(self, X: np.ndarray, flat: np.ndarray, br_point: np.ndarray) -> None:
+    def _set_rest(self, X: np.ndarray, flat: np.ndarray) -> None:
         """Rest branch data: widths, and each corner's rest frame (its two branch
         vectors and its normal) inverted, for the affine cross direction."""
         bt, bl, m, _, bn, bw = self._branches(X)
@@ -416,11 +433,11 @@ class _NetFrames:
         valid = ~flat
         self.corner_inv = np.zeros((self.nb, 3, 3))
         self.corner_inv[valid] = np.linalg.inv(corner[valid])
-        self.corner_use = np.stack([valid, valid[self.prev]], axis=1).astype(float)
-        lonely = self.corner_use.sum(axis=1) == 0
-        if self.cross == "affine" and lonely.any():
-            raise CurvenetError(f"intersection point {int(br_point[np.flatnonzero(lonely)[0]])}: a curve "
-                                "leaves it between two flat corners; its cross direction is undefined")
+        # A branch's cross image averages the affine maps of its two side corners.
+        self.pair_i = np.repeat(np.arange(self.nb), 2)
+        self.pair_j = self.side.ravel()
+        self.pair_mean = sp.csr_matrix((np.full(2 * self.nb, 0.5), (self.pair_i, np.arange(2 * self.nb))),
+                                       shape=(self.nb, 2 * self.nb))
 
     def evaluate(self, C: np.ndarray):
         """Per-sample tangent, length, normal and cross-direction image for control points ``C``.
@@ -447,9 +464,7 @@ class _NetFrames:
             v = bt * bl[:, None]
             scale = np.sqrt(bl * bl[nxt] / (self.rest_bl * self.rest_bl[nxt]))
             Fc = np.stack([v, v[nxt], m * scale[:, None]], axis=-1) @ self.corner_inv
-            img = (self.corner_use[:, :1] * np.einsum("bij,bj->bi", Fc, self.rest_cross)
-                   + self.corner_use[:, 1:] * np.einsum("bij,bj->bi", Fc[self.prev], self.rest_cross))
-            img /= self.corner_use.sum(axis=1, keepdims=True)
+            img = self.pair_mean @ np.einsum("kij,kj->ki", Fc[self.pair_j], self.rest_cross[self.pair_i])
             coords = np.stack([np.einsum("bd,bd->b", img, bt),
                                np.einsum("bd,bd->b", img, _cross(bn, bt)),
                                np.einsum("bd,bd->b", img, bn)], axis=1)

@@ -156,6 +156,28 @@ def test_isolated_curve_translates_and_scales_exactly():
     assert np.abs(mover.deform(2 * C + [1, 2, 3]) - (2 * mesh.points + [1, 2, 3])).max() <= 1e-6 * d
 
 
+def test_curves_leaving_an_intersection_together_are_framed_from_elsewhere():
+    """Upper and lower "lip seams" leave their corner almost tangentially (and a
+    spoke leaves it the other way): the corner gives no normal, so it is not
+    used, and the curves are framed from their crossings with the verticals."""
+    mesh, _ = mirror_grid(k=10, ny=16)
+    net = Curvenet(mesh)
+    on = lambda x, y: [x, y, height(x, y) + 0.01]  # noqa: E731
+    a, u, b, d = net.add_points(positions=[on(-0.5, 0), on(0, 0.035), on(0.5, 0), on(0, -0.035)])
+    net.add_curve([a, u, b], name="seam_upper")
+    net.add_curve([a, d, b], name="seam_lower")
+    net.add_curve([net.add_point(position=on(0, -0.4)), d, u, net.add_point(position=on(0, 0.4))], name="vertical")
+    m, far = net.add_points(positions=[on(-0.7, 0), on(-0.9, 0)])
+    net.add_curve([a, m, far], name="spoke")
+    net.add_curve([net.add_point(position=on(-0.7, -0.3)), m, net.add_point(position=on(-0.7, 0.3))], name="cross")
+    mover = ProfileMover(mesh, net)
+    assert mover._frames.nb == 12 and len(mover._frames.iso) == 0      # u, d, m: 4 branches each; a unused
+    diag = mesh.bounding_box_diagonal()
+    assert np.abs(mover.deform(net.rest_positions) - mesh.points).max() <= 1e-9 * diag
+    A, t = random_similarity(seed=7)
+    assert np.abs(mover.deform(net.rest_positions @ A.T + t) - (mesh.points @ A.T + t)).max() <= 1e-6 * diag
+
+
 def test_reuses_a_given_binding_without_refactorizing():
     mesh, _ = mirror_grid(k=6, ny=10)
     net = spider_net(mesh)
