@@ -302,7 +302,9 @@ class PolyMesh:
             c = self._indices[base[quad][:, None] + np.arange(4)]
             d02 = np.linalg.norm(self._points[c[:, 0]] - self._points[c[:, 2]], axis=1)
             d13 = np.linalg.norm(self._points[c[:, 1]] - self._points[c[:, 3]], axis=1)
-            shift[quad] = (d13 < d02).astype(np.int64)
+            # Near-ties keep the first diagonal, so rounding (a translated copy of
+            # the mesh) cannot flip the choice.
+            shift[quad] = (d13 < d02 * (1 - 1e-9)).astype(np.int64)
         n = counts[face]
         corner = lambda j: self._indices[base[face] + (shift[face] + j) % n]  # noqa: E731
         tri = np.stack([corner(0), corner(k + 1), corner(k + 2)], axis=1)

@@ -93,3 +93,23 @@ def grid_mesh(nx: int = 12, ny: int = 10, kind: str = "quad", jitter: float = 0.
                 faces.append([a, b, c, d])
             i += 1
     return PolyMesh(P, [len(f) for f in faces], np.concatenate(faces))
+
+
+def self_intersecting_faces(mesh: PolyMesh, points=None, faces=None) -> np.ndarray:
+    """Polygons of ``mesh`` (at ``points``) that intersect another, per pymeshlab.
+
+    With ``faces`` (a boolean mask), only those polygons are tested, against each
+    other: the skin against itself, not the lips against the teeth.
+    """
+    import pymeshlab
+    tri, tri_face = mesh.triangles
+    if faces is not None:
+        keep = np.asarray(faces)[tri_face]
+        tri, tri_face = tri[keep], tri_face[keep]
+    P = np.array(mesh.points if points is None else points)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=P, face_matrix=tri.astype(np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    hit = np.zeros(mesh.n_faces, dtype=bool)
+    hit[tri_face[ms.current_mesh().face_selection_array()]] = True
+    return hit

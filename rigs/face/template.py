@@ -223,7 +223,9 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     front = _FrontSurface(mesh, frame, comp)
     a = frame.half_width
     net = Curvenet(mesh)
-    add_v = lambda v: dedupe(net.add_point(vertex=int(v)))  # noqa: E731
+    # Mesh points are kept apart unless they are the same point: the lips' seam
+    # points nearly touch at the corners but belong to different lips.
+    add_v = lambda v: dedupe(net.add_point(vertex=int(v)), tol=0.0)  # noqa: E731
 
     merge = 0.25 * mesh.mean_edge_length()
 
@@ -240,10 +242,10 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
             pos = frame.to_world([[x, y, frame.to_local(mesh.points[front.vertex((x, y))])[2]]])
         return dedupe(net.add_point(position=pos[0], component=comp))
 
-    def dedupe(pid):
+    def dedupe(pid, tol=merge):
         X = net.rest_positions
         d = np.linalg.norm(X[:pid] - X[pid], axis=1)
-        return int(np.argmin(d)) if pid and d.min() < merge else pid
+        return int(np.argmin(d)) if pid and d.min() <= tol else pid
 
     def add_curve(ids, closed=False, name=None):
         # Drop consecutive repeats left by merged points.
@@ -344,26 +346,34 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     add_curve([p for _, p in jaw_pts], name="jaw_line")
 
     bag = _mouth_bag(mesh, frame, seam, comp)
-    back = None
+    back, bag_fronts = None, []
     if bag is not None:
         # Bag points lie on the mid-plane, so a symmetric face gets a symmetric net.
         part = int(np.bincount(mesh.components[bag]).argmax())
-        back_q, roof, floor = _bag_profile(mesh, frame, bag)
+        # Dense enough that the curve hugs the roof: samples cutting through the
+        # cavity would bind to whichever side wall happens to be nearer.
+        depth = frame.to_local(mesh.points[bag])[:, 2]
+        count = int(np.clip(np.ptp(depth) / (1.5 * mesh.mean_edge_length()), 3, 16))
+        back_q, roof, floor = _bag_profile(mesh, frame, bag, count)
         root = lambda q: net.add_point(position=frame.to_world(q), component=part)  # noqa: E731
         back = root(back_q)
-        curves = [("bag_upper", seam_u[len(seam_u) // 2], roof)]
+        # The bag's curves start just inside the mouth, apart from the skin's net:
+        # leaving a seam point they would run along the lip's inner face, the
+        # same way as the spoke there, and give the point no frame.
+        bag_curves = [[root(q) for q in roof] + [back]]
         # A floor curve only where the bag has a floor apart from its roof; two
         # curves through the same points with different v would fight.
         if (roof[:, 1] - floor[:, 1]).min() > 0.3 * frame.half_width:
-            curves.append(("bag_lower", seam_l[len(seam_l) // 2], floor))
-        for name, start, rows in curves:
-            add_curve([start] + [root(q) for q in rows] + [back], name=name)
+            bag_curves.append([root(q) for q in floor] + [back])
+        for name, ids in zip(("bag_upper", "bag_lower"), bag_curves):
+            add_curve(ids, name=name)
+        bag_fronts = [ids[0] for ids in bag_curves]
 
-    _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back)
+    _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back, bag_fronts)
     return net, frame
 
 
-def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back):
+def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, back, bag_fronts):
     """Hand-set the few values of the four maps; everything else stays auto-smooth."""
     r, l = seam_u[0], seam_u[-1]
     uc, lc = seam_u[len(seam_u) // 2], seam_l[len(seam_l) // 2]
@@ -399,4 +409,10 @@ def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, bac
     for pid in set(seam_u) | set(seam_l) | set(anc_ids):
         net.set_weight("depth", pid, 0.0)
     if back is not None:
-        net.set_weight("depth", back, 1.0)
+        # The bag is its own part of the net: every map gets a value at each end.
+        for k, front in enumerate(bag_fronts):
+            for name, value in (("u", 0.5), ("v", 1.0 - k), ("radial", 0.0), ("depth", 0.0)):
+                net.set_weight(name, front, value)
+        for name, value in (("u", 0.5), ("v", 1.0 if len(bag_fronts) == 1 else 0.5),
+                            ("radial", 0.0), ("depth", 1.0)):
+            net.set_weight(name, back, value)
