@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -540,11 +539,5 @@ class Curvenet:
         FormatError
             Naming the file and the bad field.
         """
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as e:
-            raise FormatError(f"{path}: cannot read ({e.strerror})") from None
-        except json.JSONDecodeError as e:
-            raise FormatError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
-        return cls.from_json(data, mesh, source=str(path))
+        from .io import read_json
+        return cls.from_json(read_json(path), mesh, source=str(path))

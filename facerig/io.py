@@ -21,6 +21,7 @@ never leaves a half-written file or clobbers the previous one.
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import re
 import secrets
@@ -32,7 +33,7 @@ from typing import IO
 
 import numpy as np
 
-from .errors import MeshError
+from .errors import FormatError, MeshError
 from .mesh import PolyMesh
 
 __all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh",
@@ -200,6 +201,34 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
 
 
 # -- reading --------------------------------------------------------------
+
+
+def read_json(path: str | os.PathLike):
+    """Parse a JSON file, turning failures into one clear :class:`FormatError`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    The parsed document (never evaluated beyond JSON).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / "x.json"; _ = p.write_text('{"a": 1}')
+    >>> read_json(p)
+    {'a': 1}
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except OSError as e:
+        raise FormatError(f"{path}: cannot read ({e.strerror})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        where = f" at line {e.lineno}, column {e.colno}: {e.msg}" if isinstance(e, json.JSONDecodeError) else ""
+        raise FormatError(f"{path}: invalid JSON{where}") from None
 
 
 def _check_readable(path: Path) -> str:

@@ -9,7 +9,6 @@ for meshes of a few hundred thousand faces.
 from __future__ import annotations
 
 import math
-import os
 
 import matplotlib
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from facerig.errors import FormatError, RigError
+from facerig.io import read_json
 from facerig.mesh import PolyMesh
 
 from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
@@ -24,13 +24,7 @@ def read_landmarks(path) -> dict:
     FormatError
         Naming the file and what is wrong.
     """
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as e:
-        raise FormatError(f"{path}: cannot read ({e.strerror})") from None
-    except json.JSONDecodeError as e:
-        raise FormatError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    data = read_json(path)
     lm = data.get("landmarks") if isinstance(data, dict) else None
     if not isinstance(lm, dict):
         raise FormatError(f"{path}: field 'landmarks' must be an object of name → [x, y, z]")

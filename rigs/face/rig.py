@@ -24,7 +24,7 @@ from deformers.profile_mover import ProfileMover, ProfileMoverNode
 from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
-from facerig.errors import FormatError, RigError
+from facerig.errors import FormatError
 from facerig.graph import Graph, Node, Port, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization

@@ -307,7 +307,6 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     add_curve(ext_ids, closed=True, name="extent")
     add_curve(anc_ids, closed=True, name="anchor")
 
-    n_up = len(fr)
     # Spoke k starts at: right corner, upper seam points (right→left), left corner, lower (left→right).
     def seam_at(ids, f):
         X = net.rest_positions[ids]
