@@ -223,8 +223,8 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
 
 
 @pytest.mark.xfail(strict=True, reason="lips fold where they meet: new skin self-intersections "
-                   "at the lips (radial < 0.25) for ah/surprise/lip_press/jaw_left/right on the built-in "
-                   "face (15-64 faces) and for smile/ah/ee/funnel/lip_press on ICT (62-189 faces)")
+                   "at the lips (radial < 0.4) for ah/surprise/lip_press/jaw_left/right on the built-in "
+                   "face (15-64 faces) and for smile/ee/funnel/lip_press on ICT (50-191 faces)")
 @pytest.mark.parametrize("which", ["face", "ict_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces

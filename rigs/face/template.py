@@ -283,7 +283,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     top_e = frame.lip_top + 0.3 * (frame.nose - frame.lip_top)
     bot_e = frame.lip_bottom + 0.55 * (frame.chin - frame.lip_bottom)
     top_a = frame.lip_top + 0.55 * (frame.nose - frame.lip_top)
-    bot_a = frame.chin + 0.7 * (frame.chin - frame.lip_bottom)
+    bot_a = frame.chin + 2.4 * (frame.chin - frame.lip_bottom)
     fr = np.asarray(SPOKE_FRACTIONS)
     upper_angles = np.arccos(np.clip(fr, -1, 1))           # (0, π): left → right over the top
     # Counter-clockwise from the right corner (angle π): over the top to the left corner (0), back under.
