@@ -445,14 +445,14 @@ LOSSES = """Where and why (see the pictures; numbers from the tables above):
   two-sided cut-cell form, which makes the lip seam a hinge.
 - The frames: curve frames see the tangent exactly, the cross direction only at
   intersections (`cross="affine"`) or not at all (`cross="width"`, the paper's
-  orthogonal frame with widths, which loses to harmonic on this net), and the
+  orthogonal frame with widths, which only ties harmonic on this net), and the
   normal through corner normals that sit about 10° (median) off the surface normal
   here (lip roll, nostril sides). The oracle column (the sculpt's own gradients at
   the samples, same solves) is the ceiling of the single-sided form on this net.
 - The comparison depends on the net (last table): the mover wins the median on the
   default net and most variants, but a deeper mouth bag helps harmonic
   interpolation more (it pins the socket directly), and there the mover loses the
-  median, on mouthClose and jawOpen.
+  median.
 """
 
 
@@ -505,7 +505,7 @@ def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
             ax.set_title(f"{name}, {view}", fontsize=10)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(-0.3, 0.3))
     fig.colorbar(sm, cax=fig.add_axes([0.9, 0.25, 0.02, 0.5]),
-                 label="(mover error − harmonic error) / sculpt's mean displacement; red: mover worse")
+                 label="(mover − harmonic) error / mean |d|\nred: mover worse")
     fig.savefig(path)
     plt.close(fig)
 

@@ -7,10 +7,12 @@ a width ``w``:
 - at an intersection (a point on three or more curve segments) the emanating
   branches are sorted counter-clockwise about the rest *surface* normal, once,
   at bind time; each corner between consecutive branches has the normal
-  ``m = (t_i × t_{i+1}) / |…|`` (a corner of nearly 180°, a T-junction, takes
-  the average of its neighbours); a branch gets the mean of its two corner
-  normals and the mean of its two widths
-  ``w± = l_i + |c|(l_{i±1} − l_i)``, ``c`` the corner's cross product;
+  ``m = (t_i × t_{i+1}) / |…|``; a branch gets the mean of its two corner
+  normals and the mean of its two widths ``w± = l_i + |c|(l_{i±1} − l_i)``,
+  ``c`` the corner's cross product. A degenerate corner (nearly 180°, a
+  T-junction; or nearly 0°, curves leaving together) is skipped for the
+  nearest proper corner on that side; an intersection with no proper corner
+  (all its curves on one line) is not used as one;
 - between two intersections the branch normal is parallel-transported along
   the samples and the torsion left at the far end,
   ``θ = atan2((Ωn₁)·(n_k × t_k), (Ωn₁)·n_k)``, is spread by rest arc length;
