@@ -50,7 +50,7 @@ def cmd_demo(args) -> int:
     from rigs import default_face, default_landmarks
     from rigs.face import build
 
-    from .plot import plot_maps, plot_poses
+    from .plot import plot_map, plot_maps, plot_poses
     from .usd import write_animation
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,10 +73,14 @@ def cmd_demo(args) -> int:
     for name in names:
         write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
     rig.save(out / "face.rig.json")
-    _progress("[5/5] rendering expressions.png and maps.png")
+    _progress("[5/5] rendering expressions.png, maps.png and one map_<name>.png per map")
     crop = _face_crop(rig)
+    maps = dict(rig.parametrization)
     plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
-    plot_maps(rig.mesh, dict(rig.parametrization), out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    for name, values in maps.items():
+        plot_map(rig.mesh, values, out / f"map_{name}.png", curvenet=rig.curvenet, map_name=name,
+                 title=name, crop=crop)
     _progress(f"done in {time.perf_counter() - t0:.1f} s: {out.resolve()}")
     return 0
 

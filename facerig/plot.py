@@ -155,7 +155,7 @@ def save_figure(fig, path) -> None:
 
 
 def plot_map(mesh: PolyMesh, values, path, curvenet=None, map_name=None, title=None,
-             view="front", vmin=None, vmax=None, size=5.0) -> None:
+             view="front", vmin=None, vmax=None, size=5.0, crop=None) -> None:
     """Render one weight map on the mesh (white → red) with its curvenet, to PNG.
 
     Parameters
@@ -173,6 +173,8 @@ def plot_map(mesh: PolyMesh, values, path, curvenet=None, map_name=None, title=N
     vmin, vmax : float, optional
     size : float
         Figure size in inches.
+    crop : (F,) bool, optional
+        Faces to draw (all by default).
 
     Examples
     --------
@@ -183,7 +185,7 @@ def plot_map(mesh: PolyMesh, values, path, curvenet=None, map_name=None, title=N
     True
     """
     fig, ax = plt.subplots(figsize=(size, size), dpi=120)
-    R = draw_mesh(ax, mesh, vertex_values=values, vmin=vmin, vmax=vmax, view=view)
+    R = draw_mesh(ax, mesh, vertex_values=values, vmin=vmin, vmax=vmax, view=view, mask=crop)
     if curvenet is not None:
         draw_curvenet(ax, curvenet, R, map_name=map_name)
     if title:

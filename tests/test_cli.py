@@ -32,7 +32,7 @@ def test_demo_writes_usd_obj_png(demo):
     pv = UsdGeom.PrimvarsAPI(mesh.GetPrim())
     for m in ("u", "v", "radial", "depth"):
         assert pv.GetPrimvar(f"facerig:{m}").GetInterpolation() == "vertex"
-    for f in ("expressions.png", "maps.png", "smile.obj", "ah.obj"):
+    for f in ("expressions.png", "maps.png", "map_u.png", "map_depth.png", "smile.obj", "ah.obj"):
         assert (out / f).stat().st_size > 1000
 
 
