@@ -747,8 +747,13 @@ class ProfileMoverNode(Node):
 
     Example
     -------
-    >>> # node = ProfileMoverNode(ProfileMover(mesh, net))
-    >>> # node.compute(control_points=net.rest_positions)["points"]
+    >>> from facerig.mesh import PolyMesh
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> net = Curvenet(m)
+    >>> _ = net.add_curve(net.add_points(vertices=[0, 2]))
+    >>> node = ProfileMoverNode(ProfileMover(m, net))
+    >>> node.compute(control_points=net.rest_positions)["points"].shape
+    (4, 3)
     """
 
     inputs = {"control_points": Port("points")}
