@@ -110,7 +110,15 @@ def million(n: int = 1000) -> dict[str, float]:
     return out
 
 
+def _block_median(seconds: np.ndarray, j: int, rss: list) -> str:
+    # Row j of the RSS table closes the block of poses since row j - 1.
+    if j == 0:
+        return "(warm-up)"
+    return f"{1e3 * np.median(seconds[rss[j - 1][0]:rss[j][0]]):.2f}"
+
+
 def report(load: dict, big: dict | None) -> str:
+    """The Markdown of ``benchmarks/results/load.md``."""
     s = load["seconds"]
     k = min(1000, len(s) // 2)
     first, last = s[:k], s[-k:]
@@ -135,9 +143,12 @@ def report(load: dict, big: dict | None) -> str:
         "",
         f"Last / first mean: {last.mean() / first.mean():.3f}.",
         "",
-        "| after pose | peak RSS (MB, getrusage) | current RSS (MB) |",
-        "|---|---|---|",
-        *[f"| {i:,} | {p:.1f} | {c:.1f} |" for i, p, c in rss],
+        "The machine is shared: means and tails move with other work, so each "
+        "block's median is the slowdown measure.",
+        "",
+        "| after pose | median ms / pose in the block | peak RSS (MB, getrusage) | current RSS (MB) |",
+        "|---|---|---|---|",
+        *[f"| {i:,} | {_block_median(s, j, rss):s} | {p:.1f} | {c:.1f} |" for j, (i, p, c) in enumerate(rss)],
         "",
         f"Peak RSS before {rss[0][1]:.1f} MB, after {rss[-1][1]:.1f} MB "
         f"(+{rss[-1][1] - rss[0][1]:.1f}); current RSS before {rss[0][2]:.1f}, after {rss[-1][2]:.1f}.",
