@@ -508,6 +508,9 @@ def test_cli_unknown_output_extension_fails_before_posing(capsys, tmp_path, face
     code, err = cli(capsys, "pose", str(face_rig_file), "--out", str(tmp_path / "x.stl"))
     assert code == 1 and "x.stl: unknown mesh format '.stl'" in err and ".usda" in err
     assert not list(tmp_path.iterdir())
+    # Checked before the rig is even read: a missing rig is not reported.
+    code, err = cli(capsys, "pose", str(tmp_path / "gone.rig.json"), "--out", str(tmp_path / "x.stl"))
+    assert code == 1 and "unknown mesh format '.stl'" in err and "gone" not in err
 
 
 def test_cli_out_of_range_and_malformed_set(capsys, tmp_path, face_rig_file):

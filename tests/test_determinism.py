@@ -98,7 +98,7 @@ def test_maps_and_files_identical_across_processes():
 def test_rig_pose_identical_in_process_and_across_processes():
     here = rig_pose_digest()
     assert rig_pose_digest() == here
-    assert _in_subprocess("rig") == here
+    assert _in_subprocess("rig") == here == _in_subprocess("rig")
 
 
 def test_digest_sees_a_one_ulp_change():
