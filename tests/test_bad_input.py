@@ -347,6 +347,14 @@ def test_landmark_nan(face):
         landmark_vertices(m, dict(lm, chin=[0, np.nan, 0]), names=["chin"])
 
 
+@pytest.mark.parametrize("value", [[0, np.nan, 0], "abc", [1, 2], None])
+def test_build_refuses_malformed_landmark(face, value):
+    from rigs.face import build
+    m, lm = face
+    with pytest.raises(RigError, match="landmark 'nose_tip' must be three finite numbers"):
+        build(m, dict(lm, nose_tip=value))
+
+
 @pytest.mark.parametrize("text, message", [
     ("{", "invalid JSON at line 1"),
     ('{"landmarks": [1, 2]}', "field 'landmarks' must be an object"),

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from facerig.errors import FormatError, RigError
 from facerig.io import read_json
 from facerig.mesh import PolyMesh
@@ -63,6 +65,15 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     missing = [k for k in LANDMARKS if k not in lm]
     if missing:
         raise RigError(f"landmarks missing: {', '.join(missing)}")
+    for k in LANDMARKS:
+        # Checked here, before anything is derived from them: a NaN would
+        # surface later as a misleading "landmarks out of order".
+        try:
+            p = np.asarray(lm[k], dtype=float)
+        except (TypeError, ValueError):
+            p = None
+        if p is None or p.shape != (3,) or not np.isfinite(p).all():
+            raise RigError(f"landmark '{k}' must be three finite numbers [x, y, z], got {lm[k]!r}")
     seam = find_lip_seam(mesh, lm)
     opened, removed = open_mouth(mesh, seam)
     net, frame = refit_template(opened, lm, seam)
