@@ -1,9 +1,11 @@
 """Interactive edits on the ICT head, each against a full rebuild of the rig.
 
-A curvenet weight edit (re-solves the maps on the existing factor, then
-poses), a remap-spline key edit, a control change, and the bare
-parametrization re-solve (``binding.solve`` of 4 columns), as median wall
-times in one process, each also as a fraction of ``rigs.face.build``.
+A curvenet weight edit (re-solves the maps on the existing factor: timed up
+to the maps, and through the pose it triggers), a remap-spline key edit, a
+control change, and the bare parametrization re-solve (``binding.solve`` of
+4 columns), as median wall times of interleaved rounds in one process, each
+also as a fraction of ``rigs.face.build``; and per edit, the seconds of each
+node that recomputed (``rig.graph.stats()``).
 
 Run ``python -m benchmarks.edits [--size ict|N]``; prints JSON.
 """
@@ -23,16 +25,15 @@ from .timing import interleaved, progress, timed
 
 WEIGHT_MAP = "radial"
 REMAP = "lip_reach"
-# The nodes of a weight edit's re-solve: the net's auto-smooth, then the maps on the mesh.
-RESOLVE_NODES = ("net_maps", "parametrize")
 
 
 def edit_paths(rig) -> dict:
     """The edits to time, each a zero-argument callable that alternates between two values.
 
     The weight edit nudges the first hand-set ``radial`` point at the mouth's
-    extent (value 1) by ±0.05; the remap edit moves key 0 of ``lip_reach``;
-    the control change flips ``smile_l``.
+    extent (value 1) by ±0.05, once pulling only the maps (``net_maps`` +
+    ``parametrize``: the re-solve) and once the whole pose; the remap edit
+    moves key 0 of ``lip_reach``; the control change flips ``smile_l``.
     """
     net = rig.curvenet
     point, value = next((p, v) for p, v in sorted(net.set_values(WEIGHT_MAP).items()) if v == 1.0)
@@ -40,19 +41,22 @@ def edit_paths(rig) -> dict:
     key_value = base.keys[0][1]
     B = rig.binding
     Sw = B.S @ net.weight_matrix()
-    flip = {k: itertools.cycle((1, 0)) for k in ("weight", "remap", "control")}
+    flip = {k: itertools.cycle((1, 0)) for k in ("resolve", "weight", "remap", "control")}
     return {
+        "weight edit, maps re-solved": lambda: (
+            rig.set_net_weight(WEIGHT_MAP, point, value - 0.05 * next(flip["resolve"])),
+            rig.graph.get(f"parametrize.{WEIGHT_MAP}")),
         "weight edit + pose": lambda: (
             rig.set_net_weight(WEIGHT_MAP, point, value - 0.05 * next(flip["weight"])), rig.pose()),
         "remap key + pose": lambda: (
             rig.set_remap(REMAP, base.with_key(0, value=key_value - 0.05 * next(flip["remap"]))),
             rig.pose()),
         "control (smile_l) + pose": lambda: rig.pose(smile_l=0.5 * next(flip["control"])),
-        "parametrization re-solve (4 maps)": lambda: B.solve(Sw),
+        "bare parametrization re-solve (binding.solve, 4 maps)": lambda: B.solve(Sw),
     }
 
 
-def node_shares(rig, paths: dict, count: int = 6) -> dict:
+def node_shares(rig, paths: dict, count: int = 10) -> dict:
     """Per edit, seconds per edit of each node that recomputed (``graph.stats()``)."""
     out = {}
     for name, fn in paths.items():
@@ -85,9 +89,7 @@ def measure(size: str = "ict", repeat: int = 15) -> dict:
     nodes = node_shares(rig, paths)
     progress("edits: full rebuilds")
     rebuild = interleaved({"rebuild": lambda: rigs.face.build(mesh, landmarks)}, 3)["rebuild"]
-    resolve = sum(nodes["weight edit + pose"].get(n, 0.0) for n in RESOLVE_NODES)
     return {"label": label, "points": rig.mesh.n_points, "times": times, "rebuild": rebuild,
-            "weight_resolve": resolve,
             "fraction": {k: t / rebuild for k, t in times.items()}, "nodes": nodes,
             "factorizations_during_edits": refactorized}
 

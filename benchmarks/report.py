@@ -82,7 +82,35 @@ def _nodes(rig: dict) -> list[tuple[str, float, float]]:
     return sorted(rows, key=lambda r: -r[1])
 
 
+def headlines(results: list[dict], face: list[dict], edits: dict) -> list[str]:
+    """The few numbers the issue asks for, with the goals they meet or miss."""
+    out = []
+    over = [f"{r['label']} {r['param']['library'] / r['param']['floor']:.2f}×" for r in results]
+    out.append("Bind + factorize + solve 4 maps over the bare cholespy factorize + solve of the same "
+               "matrix (the floor): " + ", ".join(over) + ".")
+    naive = [f"{r['param']['naive'] / r['param']['floor']:.1f}×" for r in results]
+    out.append("Naive `spsolve` per map over the floor: " + ", ".join(naive) + ".")
+    ks = exponents(face)
+    if ks:
+        out.append("Scaling exponents (time ∝ N^k): " + ", ".join(
+            f"{label} {k:.2f}" for label, k in ks.items()) + ".")
+    if "error" not in edits:
+        t = edits["times"]["weight edit, maps re-solved"]
+        out.append(f"Weight edit on the {edits['label']} ({edits['points']:,} points): maps re-solved in "
+                   f"{_ms(t)} ms (goal ≤ 10 ms: {'met' if t <= 0.010 else 'missed'}), "
+                   f"{_ms(edits['times']['weight edit + pose'])} ms with the pose it triggers.")
+    for r in results:
+        if "rig" in r and r["size"] == "ict":
+            g = r["rig"]
+            ratio = g["pose"] / (g["solve9"] + g["solve3"])
+            out.append(f"Face rig on the {r['label']}: {1 / g['pose']:.0f} poses/s (goal ≥ 30: "
+                       f"{'met' if g['pose'] <= 1 / 30 else 'missed'}); a frame takes {ratio:.2f}× its two "
+                       f"bare solves (goal ≤ 1.5: {'met' if ratio <= 1.5 else 'missed'}).")
+    return ["## Headlines", "", *(f"- {line}" for line in out), ""]
+
+
 def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
+    """Parametrization against its baselines, the exponents, and the bind breakdown."""
     rows, pieces = [], []
     for r in results:
         p = r["param"]
@@ -91,8 +119,7 @@ def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
                      f"{p['naive'] / p['floor']:.1f}", _ms(p["solve4"]), _ms(p["net_weights"]),
                      _ms(p["floor_solve"]),
                      f"{p['solve4'] / p['floor_solve']:.2f}"])
-        other = p["bind"] - sum(p["pieces"].values())
-        pieces.append([r["label"], *(_ms(p["pieces"][k]) for k in BIND_PIECES), _ms(other),
+        pieces.append([r["label"], *(_ms(p["pieces"][k]) for k in (*BIND_PIECES, "other")),
                        _ms(p["bind"])])
     lines = ["## Parametrization: bind + factorize + solve 4 maps", "",
              "Library = `Binding(mesh, net)` + `binding.solve(binding.S @ net.weight_matrix())`; "
@@ -113,12 +140,13 @@ def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
               "Timed inside `Binding(...)` by wrapping the functions it calls (AABB trees = "
               "`SurfaceLocator(...)` construction, one per group of mesh parts the curves are rooted "
               "on; closest points = their queries); other = B from the closest points, components, "
-              "`L + κBᵀB`, held rows.", ""]
+              "`L + κBᵀB`, held rows (each a median over the runs, so the row need not add up exactly).", ""]
     lines += _table(["mesh", *BIND_PIECES, "other", "bind"], pieces)
     return lines
 
 
 def rig_section(results: list[dict]) -> list[str]:
+    """Per-frame ``rig.pose`` against the bare solves, and the ICT head's per-node times."""
     rows, failed = [], []
     for r in results:
         if "rig" not in r:
@@ -146,6 +174,7 @@ def rig_section(results: list[dict]) -> list[str]:
 
 
 def memory_section(results: list[dict]) -> list[str]:
+    """Peak RSS per size (one fresh process each)."""
     lines = ["## Memory", "",
              "Peak RSS (`ru_maxrss`) of a fresh `python -m benchmarks.scaling --size N --json` "
              "process: the parametrization benchmark and the rig build + poses at that size.", ""]
@@ -155,6 +184,7 @@ def memory_section(results: list[dict]) -> list[str]:
 
 
 def edits_section(edits: dict) -> list[str]:
+    """Interactive edits against a full rebuild."""
     if "error" in edits:
         return ["## Interactive edits", "", f"Not measured: {edits['error']}", ""]
     rows = []
@@ -166,13 +196,13 @@ def edits_section(edits: dict) -> list[str]:
             f"{edits['points']:,} points (mouth opened). Wall time per edit (median of interleaved "
             f"rounds) and as a fraction of a full rebuild (`rigs.face.build`, {edits['rebuild']:.2f} s). "
             f"Factorizations during the edits: {edits['factorizations_during_edits']}. "
-            "Goal: a weight edit re-solves in ≤ 10 ms: its re-solve (nodes `net_maps` + "
-            f"`parametrize`) takes {_ms(edits['weight_resolve'])} ms; the rest of the edit is the "
-            "pose it triggers.", "",
+            "Goal: a weight edit re-solves in ≤ 10 ms ('maps re-solved': the edit and the pull of "
+            "`parametrize`, i.e. the net's auto-smooth (`net_maps`) and the 4-map solve).", "",
             *_table(["edit", "ms", "of a rebuild", "main nodes (ms per edit)"], rows)]
 
 
 def export_section(export: dict) -> list[str]:
+    """USD export against ``np.save``."""
     if "error" in export:
         return ["## Export", "", f"Not measured: {export['error']}", ""]
     rows = [[k, _ms(t), f"{export['ratio'][k]:.1f}", f"{export['mb'][k]:.1f}"]
@@ -213,6 +243,7 @@ def write(path: Path, machine: dict, results: list[dict], edits: dict, export: d
              f"Measured {machine['date']} by `python -m benchmarks`, on a shared machine (other jobs "
              "ran): every comparison is a ratio against a baseline run in the same process, "
              "interleaved, medians of repeats.", ""]
+    lines += headlines(results, face, edits)
     if ict is not None:
         p = ict["param"]
         lines += [f"## Parametrization on the ICT head ({p['points']:,} points, {p['parts']} parts)", "",
@@ -222,8 +253,8 @@ def write(path: Path, machine: dict, results: list[dict], edits: dict, export: d
         rows = [["bind (rasterize, closest points, L, L + κBᵀB) + factorize (cholespy)", _ms(p["bind"])],
                 ["solve all 4 maps (u, v, radial, depth) in one call", _ms(p["solve4"])]]
         if edits.get("label") == ict["label"]:
-            rows.append(["re-solve after a weight edit (no refactorization), maps only",
-                         _ms(edits["times"]["parametrization re-solve (4 maps)"])])
+            rows.append(["re-solve after a weight edit (no refactorization), up to the maps",
+                         _ms(edits["times"]["weight edit, maps re-solved"])])
         lines += _table(["step", "ms"], rows, "---|---:")
     lines += parametrization_section(results, face)
     lines += ["![time against points](benchmarks/results/scaling.png)", ""]

@@ -79,7 +79,8 @@ def parametrization(mesh, net, repeat: int) -> dict:
     Returns
     -------
     dict
-        Median seconds: ``bind``, ``solve4`` (``binding.solve`` of ``S @ W``,
+        Median seconds: ``bind`` (its ``pieces`` and ``other``, the rest of
+        the same runs), ``solve4`` (``binding.solve`` of ``S @ W``,
         ``W = net.weight_matrix()`` included), ``net_weights`` (that alone),
         ``library`` (the two together), ``floor`` (``SparseCholesky(A)`` +
         its solve), ``floor_solve`` (the solve alone), ``naive`` (``spsolve``
@@ -95,9 +96,10 @@ def parametrization(mesh, net, repeat: int) -> dict:
     def bind():
         acc = defaultdict(float)
         with bind_breakdown(acc):
-            Binding(mesh, net)
+            total = timed(lambda: Binding(mesh, net))[0]
         for k in BIND_PIECES:
             pieces[k].append(acc[k])
+        pieces["other"].append(total - sum(acc.values()))
 
     Acsc = A.tocsc()
     paths = {
@@ -156,14 +158,14 @@ def measure(size: str) -> dict:
     """Everything for one size, in this process (see the module docstring)."""
     label, mesh, landmarks = load_case(size)
     n = mesh.n_points
-    repeat = 5 if n < 50_000 else 3 if n < 200_000 else 1  # 400k: one round fits the budget
+    repeat = 5 if n < 50_000 else 3 if n < 200_000 else 2  # 400k: two rounds fit the budget
     progress(f"{label}: {n} points, template refit")
     opened, net = template_net(mesh, landmarks)
     progress(f"{label}: parametrization, {repeat} rounds")
     result = {"label": label, "size": size, "param": parametrization(opened, net, repeat)}
     progress(f"{label}: face rig")
     try:
-        result["rig"] = rig_frames(mesh, landmarks, 30 if n < 200_000 else 10)
+        result["rig"] = rig_frames(mesh, landmarks, 60 if n < 200_000 else 10)
     except Exception as e:  # the rig's refusals are results too: report, don't hide
         result["rig_error"] = f"{type(e).__name__}: {e}"
         progress(f"{label}: rig failed: {result['rig_error']}")
