@@ -238,3 +238,19 @@ def test_no_new_self_intersections_in_the_skin(which, request):
         if new.any():
             bad[name] = int(new.sum())
     assert not bad, f"new self-intersecting skin faces: {bad}"
+
+
+def test_closed_skin_is_not_a_mouth():
+    # A plain bumpy sheet with landmarks drawn on it has no mouth to rig.
+    from tests.conftest import grid_mesh
+    m = grid_mesh(40, 40, "quad")
+    P = np.array(m.points) * [10.0, 10.0, 0.0] - [5.0, 5.0, 0.0]
+    P[:, 2] = 2.0 - 0.05 * (P[:, 0] ** 2 + P[:, 1] ** 2)
+    m = m.with_points(P)
+    near = lambda x, y: P[np.argmin(np.hypot(P[:, 0] - x, P[:, 1] - y))].tolist()  # noqa: E731
+    lm = {"mouth_corner_l": near(2, 0), "mouth_corner_r": near(-2, 0),
+          "upper_lip_center": near(0, 0.5), "lower_lip_center": near(0, -0.5),
+          "upper_lip_top": near(0, 1.2), "lower_lip_bottom": near(0, -1.2),
+          "nose_tip": near(0, 3.0), "chin": near(0, -3.0)}
+    with pytest.raises(RigError, match="no mouth opening"):
+        build(m, lm)

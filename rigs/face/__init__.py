@@ -11,7 +11,7 @@ from facerig.io import read_json
 from facerig.mesh import PolyMesh
 
 from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
-from .seam import SEAM_LANDMARKS, LipSeam, find_lip_seam, landmark_vertices, open_mouth
+from .seam import SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, open_mouth
 from .template import MAPS, MouthFrame, mouth_frame, refit_template
 
 LANDMARKS = ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_center",
@@ -76,6 +76,8 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
             raise RigError(f"landmark '{k}' must be three finite numbers [x, y, z], got {lm[k]!r}")
     seam = find_lip_seam(mesh, lm)
     opened, removed = open_mouth(mesh, seam)
+    frame = mouth_frame(lm)
+    check_mouth_open(opened, seam, frame.z, frame.half_width)
     net, frame = refit_template(opened, lm, seam)
     lv = landmark_vertices(opened, lm, names=LANDMARKS)
     meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),

@@ -175,3 +175,54 @@ def open_mouth(mesh: PolyMesh, seam: LipSeam) -> tuple[PolyMesh, np.ndarray]:
     keep = ~span
     keep_c = keep[cf]
     return PolyMesh(mesh.points, mesh.face_counts[keep], mesh.face_indices[keep_c]), removed
+
+
+def check_mouth_open(mesh: PolyMesh, seam: LipSeam, forward: np.ndarray, width: float) -> None:
+    """Refuse a "mouth" that is closed skin between the lip centres.
+
+    Cut along the seam, a real mouth leaves nothing inside the seam loop (the
+    lips end there) or a mouth bag or socket reaching back into the head. On
+    a face without a mouth, or with lip landmarks off the mouth, the cut
+    frees a shallow patch of skin: the loop enclosed skin.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The face, mouth already opened (:func:`open_mouth`).
+    seam : LipSeam
+    forward : (3,) array
+        Unit direction out of the face.
+    width : float
+        The mouth's half width: a part inside the loop must reach this far
+        behind the seam to count as a mouth bag.
+
+    Raises
+    ------
+    RigError
+    """
+    on_seam = np.zeros(mesh.n_points, dtype=bool)
+    on_seam[seam.upper] = True
+    on_seam[seam.lower] = True
+    e = mesh.edges[~on_seam[mesh.edges].any(axis=1)]
+    n = mesh.n_points
+    G = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    from scipy.sparse.csgraph import connected_components
+    _, label = connected_components(G, directed=False)
+    part = mesh.components == mesh.components[seam.upper[0]]
+    labels, counts = np.unique(label[part & ~on_seam], return_counts=True)
+    depth = mesh.points @ forward
+    seam_depth = depth[on_seam].min()
+    # Left-right position across the mouth, from its corners.
+    r, l = mesh.points[seam.upper[0]], mesh.points[seam.upper[-1]]
+    across = (mesh.points - 0.5 * (r + l)) @ ((l - r) / np.linalg.norm(l - r))
+    for lab in labels[np.argsort(counts)[:-1]]:        # every piece but the outer skin
+        piece = label == lab
+        touches = np.isin(mesh.edges, np.flatnonzero(piece)).any(axis=1) & on_seam[mesh.edges].any(axis=1)
+        # Pockets of lip skin at the corners (landmarks at the outer corners) are
+        # not the mouth: closed skin spans its middle.
+        central = (np.abs(across[piece]) < 0.3 * width).any()
+        if touches.any() and central and depth[piece].min() > seam_depth - width:
+            raise RigError(
+                "no mouth opening between upper_lip_center and lower_lip_center: the lip seam "
+                "encloses skin, not a mouth (is this a face with a mouth, and are the lip "
+                "landmarks on its seam?)")
