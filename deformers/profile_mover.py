@@ -774,15 +774,24 @@ class ProfileMoverNode(Node):
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
-        """Rebuild from :meth:`to_json`, binding again on the context's mesh."""
+        """Rebuild from :meth:`to_json`, binding again on the context's mesh.
+
+        A context that also holds a ``binding`` of the same net (as a face rig's
+        does, for its parametrization) is reused, so loading factorizes once.
+        """
         mesh = context.get("mesh") if isinstance(context, Mapping) else context
         if not isinstance(mesh, PolyMesh):
             raise FormatError(f"node type {cls.type_name}: loading needs the mesh, as "
                               "context={'mesh': PolyMesh}")
         try:
-            net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             kappa, density = float(data["kappa"]), float(data["density"])
-            return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=str(data.get("cross", "affine"))))
+            cross = str(data.get("cross", "affine"))
+            shared = context.get("binding") if isinstance(context, Mapping) else None
+            if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
+                    and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
+                return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross))
+            net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
+            return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross))
         except (KeyError, TypeError, ValueError) as e:
             if isinstance(e, FormatError):
                 raise

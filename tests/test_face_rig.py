@@ -254,3 +254,12 @@ def test_closed_skin_is_not_a_mouth():
           "nose_tip": near(0, 3.0), "chin": near(0, -3.0)}
     with pytest.raises(RigError, match="no mouth opening"):
         build(m, lm)
+
+
+def test_load_factorizes_once(face, tmp_path):
+    path = tmp_path / "once.rig.json"
+    face.save(path)
+    before = SparseCholesky.factorizations
+    back = load(path)
+    assert SparseCholesky.factorizations == before + 1
+    assert back.graph.nodes["mover"].mover.binding is back.binding
