@@ -223,15 +223,19 @@ class FaceOutput(Node):
         self.rest = np.asarray(rest, float)
         self.held = np.asarray(held, bool)
         self.held_jaw = np.asarray(held_jaw, float)
+        # The mover keeps held points at rest, so only those following the jaw change.
+        self._jaw = np.flatnonzero(self.held & (self.held_jaw > 0))
+        self._jaw_rest = self.rest[self._jaw]
+        self._jaw_w = self.held_jaw[self._jaw, None]
 
     def compute(self, deformed, gate, transforms) -> dict:
-        out = self.rest + np.asarray(gate)[:, None] * (np.asarray(deformed) - self.rest)
-        if self.held.any():
-            h = self.held
+        out = np.asarray(deformed) - self.rest
+        out *= np.asarray(gate)[:, None]
+        out += self.rest
+        if len(self._jaw):
             M = transforms[1] @ np.linalg.inv(transforms[0])
-            rig = self.rest[h] @ M[:3, :3].T + M[:3, 3]
-            wj = self.held_jaw[h][:, None]
-            out[h] = (1 - wj) * self.rest[h] + wj * rig
+            moved = self._jaw_rest @ M[:3, :3].T + M[:3, 3]
+            out[self._jaw] = self._jaw_rest + self._jaw_w * (moved - self._jaw_rest)
         return {"points": out}
 
     def to_json(self, arrays):
