@@ -188,6 +188,9 @@ def main(argv=None) -> int:
             raise
         print(f"facerig: error: {e}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # The reader went away (e.g. `facerig info RIG | head`): nothing to report.
+        return 0
     except OSError as e:
         if args.debug:
             raise
