@@ -222,9 +222,9 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-@pytest.mark.xfail(strict=True, reason="lips fold where they meet: new skin self-intersections "
-                   "at the lips (radial < 0.4) for ah/surprise/lip_press/jaw_left/right on the built-in "
-                   "face (15-64 faces) and for smile/ee/funnel/lip_press on ICT (50-191 faces)")
+@pytest.mark.xfail(strict=True, reason="lips that touch at rest interpenetrate along their contact "
+                   "line when they move against each other (no lip-contact deformer yet): ICT smile 172, "
+                   "funnel 173, lip_press 140, ee 50 faces; built-in face ah 52, surprise 44, lip_press 64")
 @pytest.mark.parametrize("which", ["face", "ict_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces

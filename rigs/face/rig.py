@@ -72,6 +72,7 @@ NET_REMAPS = {
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
+    "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
 GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
 
@@ -137,7 +138,8 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     """Per-control offsets (mouth frame) of each control point at control value 1."""
     one = np.ones(len(q))
     ex, ey, ez = np.eye(3)
-    reach = w["lip_reach"]
+    # Lip controls move the lips, not the back of the mouth: they fade with depth.
+    reach = w["lip_reach"] * w["surface"]
     L, R = w["side_l"] * reach, w["side_r"] * reach
     U, D = w["upper"] * reach, (1 - w["upper"]) * reach
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
