@@ -16,6 +16,9 @@ import argparse
 import itertools
 import json
 import sys
+from collections import defaultdict
+
+import numpy as np
 
 import rigs.face
 from facerig.solver import SparseCholesky
@@ -56,18 +59,32 @@ def edit_paths(rig) -> dict:
     }
 
 
-def node_shares(rig, paths: dict, count: int = 10) -> dict:
-    """Per edit, seconds per edit of each node that recomputed (``graph.stats()``)."""
-    out = {}
-    for name, fn in paths.items():
-        rig.graph.reset_stats()
-        for _ in range(count):
-            fn()
-        out[name] = {n: s["seconds"] / count for n, s in rig.graph.stats().items() if s["computes"]}
-    return out
+def rounds(rig, paths: dict, repeat: int) -> tuple[dict, dict]:
+    """Run the edits in interleaved rounds; medians of wall time and of each node's time.
+
+    The graph's stats are reset before every call, so each call's per-node
+    seconds (``rig.graph.stats()``) belong to that call alone.
+
+    Returns
+    -------
+    times : dict of edit to median seconds
+    nodes : dict of edit to {node: median seconds}, nodes that recomputed
+    """
+    wall = {k: [] for k in paths}
+    per_node = {k: defaultdict(list) for k in paths}
+    for _ in range(repeat):
+        for name, fn in paths.items():
+            rig.graph.reset_stats()
+            wall[name].append(timed(fn)[0])
+            for n, s in rig.graph.stats().items():
+                if s["computes"]:
+                    per_node[name][n].append(s["seconds"])
+    times = {k: float(np.median(v)) for k, v in wall.items()}
+    nodes = {k: {n: float(np.median(v)) for n, v in d.items()} for k, d in per_node.items()}
+    return times, nodes
 
 
-def measure(size: str = "ict", repeat: int = 15) -> dict:
+def measure(size: str = "ict", repeat: int = 21) -> dict:
     """Time the edits and the rebuild (see the module docstring).
 
     Parameters
@@ -84,9 +101,8 @@ def measure(size: str = "ict", repeat: int = 15) -> dict:
     paths = edit_paths(rig)
     factorizations = SparseCholesky.factorizations
     progress(f"edits: {repeat} rounds of {len(paths)} edits")
-    times = interleaved(paths, repeat)
+    times, nodes = rounds(rig, paths, repeat)
     refactorized = SparseCholesky.factorizations - factorizations
-    nodes = node_shares(rig, paths)
     progress("edits: full rebuilds")
     rebuild = interleaved({"rebuild": lambda: rigs.face.build(mesh, landmarks)}, 3)["rebuild"]
     return {"label": label, "points": rig.mesh.n_points, "times": times, "rebuild": rebuild,

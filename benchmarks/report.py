@@ -198,7 +198,7 @@ def edits_section(edits: dict) -> list[str]:
             f"Factorizations during the edits: {edits['factorizations_during_edits']}. "
             "Goal: a weight edit re-solves in ≤ 10 ms ('maps re-solved': the edit and the pull of "
             "`parametrize`, i.e. the net's auto-smooth (`net_maps`) and the 4-map solve).", "",
-            *_table(["edit", "ms", "of a rebuild", "main nodes (ms per edit)"], rows)]
+            *_table(["edit", "ms", "of a rebuild", "main nodes (ms per edit, medians of the same calls)"], rows)]
 
 
 def export_section(export: dict) -> list[str]:
