@@ -412,6 +412,9 @@ class Curvenet:
             return out
         Lnet = self.net_laplacian()
         ncomp, label = connected_components(Lnet, directed=False)
+        on_curve = self.degrees() > 0
+        # Nets have tens to a few thousand points: a dense solve is the fast one.
+        dense = Lnet.toarray() if P <= 4000 else None
         for k, name in enumerate(names):
             known = np.zeros(P, dtype=bool)
             vals = self._maps[name]
@@ -420,7 +423,7 @@ class Curvenet:
             has = np.zeros(ncomp, dtype=bool)
             has[label[known]] = True
             # A point on no curve influences nothing: unset, it is simply 0.
-            has[label[self.degrees() == 0]] = True
+            has[label[~on_curve]] = True
             if not has.all():
                 comp = int(np.flatnonzero(~has)[0])
                 members = np.flatnonzero(label == comp)
@@ -430,12 +433,16 @@ class Curvenet:
                     f"weight map '{name}': the part of the net made of points "
                     f"{members[:8].tolist()}{'…' if len(members) > 8 else ''} ({where}) "
                     "has no hand-set value; set at least one")
-            free = np.flatnonzero(~known & (self.degrees() > 0))
+            free = np.flatnonzero(~known & on_curve)
             if len(free):
                 fixed = np.flatnonzero(known)
-                A = Lnet[free][:, free].tocsc()
-                b = -(Lnet[free][:, fixed] @ out[fixed, k])
-                out[free, k] = sp.linalg.spsolve(A, b) if len(free) > 1 else b / A.toarray()[0, 0]
+                if dense is not None:
+                    b = -(dense[np.ix_(free, fixed)] @ out[fixed, k])
+                    out[free, k] = np.linalg.solve(dense[np.ix_(free, free)], b)
+                else:
+                    A = Lnet[free][:, free].tocsc()
+                    b = -(Lnet[free][:, fixed] @ out[fixed, k])
+                    out[free, k] = sp.linalg.spsolve(A, b)
         return out
 
     # -- files --------------------------------------------------------------
