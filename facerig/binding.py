@@ -114,7 +114,9 @@ class Binding:
         parts = []
         for key, curves in groups.items():
             rows = np.flatnonzero(np.isin(self.raster.curve, curves))
-            loc = SurfaceLocator(mesh, np.isin(face_comp, key))
+            # The net already holds a tree over one part of its own mesh: reuse it.
+            loc = (curvenet.component_locator(key[0]) if len(key) == 1 and curvenet.mesh is mesh
+                   else SurfaceLocator(mesh, np.isin(face_comp, key)))
             parts.append((rows, loc.project(samples[rows])))
         order = np.concatenate([r for r, _ in parts])
         inv = np.empty_like(order)

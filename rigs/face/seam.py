@@ -122,11 +122,9 @@ def find_lip_seam(mesh: PolyMesh, landmarks: dict) -> LipSeam:
     upper = np.concatenate([_path(G, r, uc, "right corner and upper lip centre")[:-1],
                             _path(G, uc, l, "upper lip centre and left corner")])
     # The lower path must not reuse the upper's interior: block those points.
-    H = G.tolil()
-    inner = upper[1:-1]
-    H[inner, :] = 0
-    H[:, inner] = 0
-    H = H.tocsr()
+    keep = np.ones(mesh.n_points)
+    keep[upper[1:-1]] = 0.0
+    H = (sp.diags(keep) @ G @ sp.diags(keep)).tocsr()
     H.eliminate_zeros()
     try:
         lower = np.concatenate([_path(H, r, lc, "right corner and lower lip centre")[:-1],
