@@ -315,6 +315,15 @@ class FaceRig(Rig):
         Returns
         -------
         FaceRig
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> moved = rig.transfer(rig.mesh.points + [0.0, 1.0, 0.0])
+        >>> float(abs(moved.pose() - rig.mesh.points - [0, 1, 0]).max()) < 1e-9
+        True
         """
         mesh = self.mesh.with_points(points)
         net = Curvenet.from_json(self.curvenet.to_json(), mesh)
@@ -414,5 +423,25 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
 
 
 def load(path) -> FaceRig:
-    """Read a face rig written by ``FaceRig.save``."""
+    """Read a face rig written by ``FaceRig.save``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig's JSON file (its ``.npz`` sidecar beside it).
+
+    Returns
+    -------
+    FaceRig
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from rigs import default_face, default_landmarks
+    >>> from rigs.face import build
+    >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "f.rig.json"; rig.save(p)
+    >>> bool((load(p).pose(jaw_open=0.5) == rig.pose(jaw_open=0.5)).all())
+    True
+    """
     return FaceRig.load(path)

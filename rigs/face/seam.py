@@ -115,6 +115,14 @@ def find_lip_seam(mesh: PolyMesh, landmarks: dict) -> LipSeam:
     Returns
     -------
     LipSeam
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> m = default_face(2000)
+    >>> seam = find_lip_seam(m, default_landmarks(m))
+    >>> bool(seam.upper[0] == seam.lower[0]), bool(seam.upper[-1] == seam.lower[-1])
+    (True, True)
     """
     v = landmark_vertices(mesh, landmarks)
     G = _edge_graph(mesh)
@@ -152,6 +160,14 @@ def open_mouth(mesh: PolyMesh, seam: LipSeam) -> tuple[PolyMesh, np.ndarray]:
         indices stay valid); the input itself when nothing spans the slit.
     removed : (R,) int
         Indices of the removed faces in the input.
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> m = default_face(2000)
+    >>> opened, removed = open_mouth(m, find_lip_seam(m, default_landmarks(m)))
+    >>> opened is m, len(removed)        # the built-in face's lips are already apart
+    (True, 0)
     """
     on_seam = np.zeros(mesh.n_points, dtype=bool)
     on_seam[seam.upper] = True

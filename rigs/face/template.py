@@ -69,7 +69,23 @@ class MouthFrame:
 
 
 def mouth_frame(landmarks: dict) -> MouthFrame:
-    """The mouth frame from the landmarks (corners, lip top/bottom, nose tip, chin)."""
+    """The mouth frame from the landmarks (corners, lip top/bottom, nose tip, chin).
+
+    Parameters
+    ----------
+    landmarks : dict of name → (3,) position
+
+    Returns
+    -------
+    MouthFrame
+
+    Examples
+    --------
+    >>> from rigs import default_landmarks
+    >>> f = mouth_frame(default_landmarks())
+    >>> f.x.round(6).tolist(), round(float(f.half_width), 2)
+    ([1.0, 0.0, 0.0], 2.35)
+    """
     need = ("mouth_corner_l", "mouth_corner_r", "upper_lip_top", "lower_lip_bottom", "nose_tip", "chin")
     for k in need:
         if k not in landmarks:
@@ -216,6 +232,15 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     curvenet : Curvenet
         With the curves and the four maps of the module docstring.
     frame : MouthFrame
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> from rigs.face.seam import find_lip_seam
+    >>> m = default_face(2000); lm = default_landmarks(m)
+    >>> net, frame = refit_template(m, lm, find_lip_seam(m, lm))
+    >>> net.map_names, "anchor" in [c.name for c in net.curves]
+    (['u', 'v', 'radial', 'depth'], True)
     """
     frame = mouth_frame(landmarks)
     lv = landmark_vertices(mesh, landmarks, names=("mouth_corner_l", "mouth_corner_r", "chin"))
