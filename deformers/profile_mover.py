@@ -599,6 +599,11 @@ class ProfileMover:
         if not np.allclose(self._face_rhs @ ident, want, rtol=0,
                            atol=1e-8 * max(np.abs(want).max(), 1e-300) + 1e-12):
             raise CurvenetError("the binding's Laplacian is not the polygonal Laplacian of this mesh")
+        # Faces of held parts only feed held rows, which are zeroed: drop them
+        # from the per-frame products (on ICT, half the points are held).
+        live = ~binding.held[mesh.face_indices[mesh.face_offsets[:-1]]]
+        self._face_mean = sp.csr_matrix(self._face_mean[live])
+        self._face_rhs = sp.csr_matrix(self._face_rhs[:, np.repeat(live, 3)])
 
     def _face_operators(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """Face averaging (F × N) and the right-hand side map (N × 3F) ``Σ_f L_f X̆_f G_fᵀ``."""
