@@ -138,8 +138,9 @@ def parametrization_section(results: list[dict], face: list[dict]) -> list[str]:
         lines += _table(["path", "k"], [[label, f"{k:.2f}"] for label, k in ks.items()])
     lines += ["### Where bind time goes (ms)", "",
               "Timed inside `Binding(...)` by wrapping the functions it calls (AABB trees = "
-              "`SurfaceLocator(...)` construction, one per group of mesh parts the curves are rooted "
-              "on; closest points = their queries); other = B from the closest points, components, "
+              "`SurfaceLocator(...)` construction for groups of mesh parts the curvenet holds no tree "
+              "for (a net rooted on one part lends the binding its own tree, so this is often 0); "
+              "closest points = the queries); other = B from the closest points, components, "
               "`L + κBᵀB`, held rows (each a median over the runs, so the row need not add up exactly).", ""]
     lines += _table(["mesh", *BIND_PIECES, "other", "bind"], pieces)
     return lines

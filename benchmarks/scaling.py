@@ -60,15 +60,18 @@ def bind_breakdown(acc: dict):
         def __init__(self, *a, **k):
             timer(super().__init__, "AABB trees")(*a, **k)
 
-        def project(self, queries):
-            return timer(super().project, "closest points")(queries)
-
+    # Queries are timed on the class itself: the binding also queries the
+    # trees its curvenet already holds (built before the bind, not counted).
+    locator_class = saved["SurfaceLocator"]
+    project = locator_class.project
     try:
         for n, piece in names.items():
             setattr(binding_module, n, timer(saved[n], piece))
         binding_module.SurfaceLocator = TimedLocator
+        locator_class.project = lambda self, queries: timer(project, "closest points")(self, queries)
         yield acc
     finally:
+        locator_class.project = project
         for n, fn in saved.items():
             setattr(binding_module, n, fn)
 
