@@ -80,7 +80,6 @@ from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError, FormatError
 from facerig.graph import Node, Port, register_node
-from facerig.laplacian import face_stiffness
 from facerig.mesh import PolyMesh
 from facerig.raster import curve_splines
 
@@ -591,34 +590,25 @@ class ProfileMover:
         # κBᵀ, and the held rows, for solving with the factor directly (no copies).
         self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
         self._held = np.flatnonzero(binding.held)
-        self._face_mean, self._face_rhs = self._face_operators()
-        # The position solve's matrix must be the binding's L + κBᵀB: check
-        # that the per-face blocks sum to the binding's Laplacian.
-        ident = np.tile(np.eye(3).ravel(), (mesh.n_faces, 1)).reshape(-1, 3)
-        want = binding.L @ self.rest_points
-        if not np.allclose(self._face_rhs @ ident, want, rtol=0,
-                           atol=1e-8 * max(np.abs(want).max(), 1e-300) + 1e-12):
-            raise CurvenetError("the binding's Laplacian is not the polygonal Laplacian of this mesh")
+        # The binding's own per-face blocks: the position solve's matrix is then
+        # exactly its L + κBᵀB, and L_f is not computed twice.
+        self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
         # Faces of held parts only feed held rows, which are zeroed: drop them
         # from the per-frame products (on ICT, half the points are held).
         live = ~binding.held[mesh.face_indices[mesh.face_offsets[:-1]]]
         self._face_mean = sp.csr_matrix(self._face_mean[live])
         self._face_rhs = sp.csr_matrix(self._face_rhs[:, np.repeat(live, 3)])
 
-    def _face_operators(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    def _face_operators(self, blocks) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """Face averaging (F × N) and the right-hand side map (N × 3F) ``Σ_f L_f X̆_f G_fᵀ``."""
         mesh = self.mesh
-        counts, offsets = mesh.face_counts, mesh.face_offsets
         nf = mesh.n_faces
-        mean = sp.csr_matrix((1.0 / counts[mesh.corner_face], (mesh.corner_face, mesh.face_indices)),
+        mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face], (mesh.corner_face, mesh.face_indices)),
                              shape=(nf, mesh.n_points))
-        area_eps = 1e-12 * mesh.mean_edge_length() ** 2      # as polygon_laplacian
         rows, cols, vals = [], [], []
-        for n in np.unique(counts):
-            faces = np.flatnonzero(counts == n)
-            idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]
-            Xf = self.rest_points[idx]
-            K = face_stiffness(Xf, 1.0, area_eps) @ Xf                  # (F, n, 3)
+        for faces, idx, Lf in blocks:
+            n = idx.shape[1]
+            K = Lf @ self.rest_points[idx]                                  # (F, n, 3)
             rows.append(np.repeat(idx, 3, axis=1).ravel())
             cols.append((3 * faces[:, None, None] + np.arange(3)).repeat(n, axis=1).reshape(len(faces), -1).ravel())
             vals.append(K.reshape(len(faces), -1).ravel())

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from .closest import SurfaceLocator, SurfacePoints
 from .curvenet import Curvenet
 from .errors import CurvenetError
-from .laplacian import polygon_laplacian
+from .laplacian import assemble_laplacian, face_blocks
 from .mesh import PolyMesh
 from .raster import Raster, rasterize
 from .solver import SparseCholesky
@@ -39,8 +39,6 @@ class Binding:
         Stiffness of the sample constraints; ``100 × mean edge length`` by default.
     density : float
         Rasterization density (samples per mean edge length).
-    L : scipy.sparse matrix, optional
-        A precomputed polygonal Laplacian of ``mesh``, to avoid building it twice.
 
     Attributes
     ----------
@@ -48,6 +46,9 @@ class Binding:
         Samples and the stencil S.
     B : (M, N) csr_matrix
         Barycentrics of each sample's closest surface point.
+    face_blocks : list
+        The per-face stiffness blocks L is the sum of (see
+        :func:`facerig.laplacian.face_blocks`); the Profile Mover reuses them.
     L : (N, N) csr_matrix
         The polygonal Laplacian.
     kappa : float
@@ -70,7 +71,7 @@ class Binding:
     """
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
-                 density: float = 5.0, L: sp.spmatrix | None = None):
+                 density: float = 5.0):
         if curvenet.mesh is not mesh and curvenet.mesh.n_points != mesh.n_points:
             raise CurvenetError("the curvenet belongs to a mesh with a different number of points")
         self.mesh = mesh
@@ -85,7 +86,8 @@ class Binding:
         hit = self._project(mesh, curvenet)
         self.surface = hit
         self.B = hit.matrix(mesh.n_points)
-        self.L = sp.csr_matrix(polygon_laplacian(mesh) if L is None else L)
+        self.face_blocks = face_blocks(mesh)
+        self.L = assemble_laplacian(self.face_blocks, mesh.n_points)
         comps = mesh.components
         reached = np.zeros(mesh.n_components, dtype=bool)
         reached[comps[hit.vertices.ravel()]] = True

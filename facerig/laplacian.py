@@ -73,6 +73,66 @@ def face_stiffness(X: np.ndarray, lam: float = 1.0, area_eps: float = 0.0) -> np
     return area[:, None, None] * (G.transpose(0, 2, 1) @ G) + lam * (Q.transpose(0, 2, 1) @ Q)
 
 
+def face_blocks(mesh: PolyMesh, lam: float = 1.0) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The per-face stiffness blocks ``L_f``, one group per corner count.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+    lam : float
+        Stabilisation weight λ.
+
+    Returns
+    -------
+    list of (faces, corners, blocks)
+        ``faces`` (F,) face indices, ``corners`` (F, n) their point indices in
+        order, ``blocks`` (F, n, n) their ``L_f``. The Laplacian is their sum;
+        the Profile Mover's position solve uses them face by face.
+
+    Examples
+    --------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], [4, 3], [0, 1, 2, 3, 1, 4, 2])
+    >>> [(f.tolist(), b.shape) for f, _, b in face_blocks(m)]
+    [([1], (1, 3, 3)), ([0], (1, 4, 4))]
+    """
+    offsets, counts = mesh.face_offsets, mesh.face_counts
+    scale = mesh.mean_edge_length() if mesh.n_faces else 1.0
+    area_eps = 1e-12 * scale * scale
+    groups, n_degenerate = [], 0
+    for n in np.unique(counts):
+        faces = np.flatnonzero(counts == n)
+        idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]   # (F, n)
+        X = mesh.points[idx]
+        a = 0.5 * np.cross(X, np.roll(X, -1, axis=1)).sum(axis=1)
+        n_degenerate += int((np.linalg.norm(a, axis=1) <= area_eps).sum())
+        groups.append((faces, idx, face_stiffness(X, lam, area_eps)))
+    if n_degenerate:
+        warnings.warn(
+            f"{n_degenerate} face(s) have zero area; they contribute only their "
+            "edge-difference term to the Laplacian", stacklevel=3)
+    return groups
+
+
+def assemble_laplacian(blocks, n_points: int) -> sp.csr_matrix:
+    """Sum per-face blocks (from :func:`face_blocks`) into the N×N Laplacian.
+
+    Examples
+    --------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [3], [0, 1, 2])
+    >>> assemble_laplacian(face_blocks(m), 3).shape
+    (3, 3)
+    """
+    if not blocks:
+        return sp.csr_matrix((n_points, n_points))
+    rows = [np.repeat(idx, idx.shape[1], axis=1).ravel() for _, idx, _ in blocks]
+    cols = [np.tile(idx, (1, idx.shape[1])).ravel() for _, idx, _ in blocks]
+    vals = [Lf.ravel() for _, _, Lf in blocks]
+    L = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n_points, n_points)).tocsr()
+    # Summation order leaves ~1e-17 asymmetry; make it exact so Cholesky sees a symmetric matrix.
+    return ((L + L.T) * 0.5).tocsr()
+
+
 def polygon_laplacian(mesh: PolyMesh, lam: float = 1.0) -> sp.csr_matrix:
     """Assemble the polygonal Laplacian of a mesh (positive semi-definite).
 
@@ -97,30 +157,4 @@ def polygon_laplacian(mesh: PolyMesh, lam: float = 1.0) -> sp.csr_matrix:
     >>> float(abs(L @ np.ones(4)).max()) < 1e-12
     True
     """
-    rows, cols, vals = [], [], []
-    offsets = mesh.face_offsets
-    counts = mesh.face_counts
-    scale = mesh.mean_edge_length() if mesh.n_faces else 1.0
-    area_eps = 1e-12 * scale * scale
-    n_degenerate = 0
-    for n in np.unique(counts):
-        faces = np.flatnonzero(counts == n)
-        idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]   # (F, n)
-        X = mesh.points[idx]
-        a = 0.5 * np.cross(X, np.roll(X, -1, axis=1)).sum(axis=1)
-        n_degenerate += int((np.linalg.norm(a, axis=1) <= area_eps).sum())
-        Lf = face_stiffness(X, lam, area_eps)
-        rows.append(np.repeat(idx, n, axis=1).ravel())
-        cols.append(np.tile(idx, (1, n)).ravel())
-        vals.append(Lf.reshape(len(faces), -1).ravel())
-    if n_degenerate:
-        warnings.warn(
-            f"{n_degenerate} face(s) have zero area; they contribute only their "
-            "edge-difference term to the Laplacian", stacklevel=2)
-    N = mesh.n_points
-    if not rows:
-        return sp.csr_matrix((N, N))
-    L = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(N, N)).tocsr()
-    # Summation order leaves ~1e-17 asymmetry; make it exact so Cholesky sees a symmetric matrix.
-    return ((L + L.T) * 0.5).tocsr()
+    return assemble_laplacian(face_blocks(mesh, lam), mesh.n_points)
