@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from facerig.cli import curvenet_polylines
 from facerig.usd import write_animation
 
 KEYS = [{}, {"jaw_open": 0.8}, {"smile_l": 1.0, "smile_r": 1.0, "jaw_open": 0.1},
@@ -56,7 +55,7 @@ def main(argv=None) -> int:
     plan = sequence(rig, fps=args.fps)
     for i, values in enumerate(plan):
         frames.append(np.array(rig.pose(**values)))
-        nets.append(curvenet_polylines(rig, np.asarray(rig.graph.get("poser.control_points"))))
+        nets.append(rig.curve_polylines())
         if i % 24 == 0:
             print(f"frame {i + 1}/{len(plan)}", file=sys.stderr)
     write_animation(Path(args.out), rig.mesh, frames, primvars=dict(rig.parametrization),

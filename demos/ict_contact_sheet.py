@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from facerig import read_mesh
-from facerig.cli import _face_crop
 from facerig.plot import plot_maps, plot_poses
 from rigs.face import build
 
@@ -41,7 +40,7 @@ def main(argv=None) -> int:
     for name in rig.expressions:
         poses[name] = np.array(rig.pose_expression(name))
         print(f"  posed {name}", file=sys.stderr)
-    crop = _face_crop(rig)
+    crop = rig.face_region()
     plot_poses(rig.mesh, poses, out / "contact_sheet.png", crop=crop, columns=5)
     plot_maps(rig.mesh, dict(rig.parametrization), out / "maps.png", curvenet=rig.curvenet, crop=crop)
     rig.save(out / "ict.rig.json")

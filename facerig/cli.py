@@ -20,22 +20,6 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _face_crop(rig) -> np.ndarray:
-    """Faces of the front of the face around the mouth, for pictures."""
-    m, fr = rig.mesh, rig.frame
-    loc = fr.to_local(m.points)
-    cen = np.add.reduceat(loc[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
-    a = fr.half_width
-    return ((np.abs(cen[:, 0]) < 3.5 * a) & (cen[:, 1] < 1.6 * fr.nose)
-            & (cen[:, 1] > -1.9 * fr.chin) & (cen[:, 2] > -1.5 * a))
-
-
-def curvenet_polylines(rig, control_points) -> list[np.ndarray]:
-    """The posed curvenet as dense polylines (its rasterized samples, per curve)."""
-    samples = rig.binding.S @ control_points
-    return [samples[s] for s in rig.binding.raster.slices]
-
-
 def export_pose(rig, path: Path, points: np.ndarray) -> None:
     """Write one posed mesh to USD, OBJ or PLY (by extension), atomically."""
     from .io import write_mesh
@@ -64,7 +48,7 @@ def cmd_demo(args) -> int:
     _progress(f"[3/5] posing {len(names)} expressions")
     for i, name in enumerate(names):
         poses[name] = np.array(rig.pose_expression(name))
-        nets.append(curvenet_polylines(rig, np.asarray(rig.graph.get("poser.control_points"))))
+        nets.append(rig.curve_polylines())
         _progress(f"      {i + 1}/{len(names)} {name}")
     _progress("[4/5] writing expressions.usda and one OBJ per expression")
     write_animation(out / "expressions.usda", rig.mesh, [poses[n] for n in names],
@@ -74,7 +58,7 @@ def cmd_demo(args) -> int:
         write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
     rig.save(out / "face.rig.json")
     _progress("[5/5] rendering expressions.png, maps.png and one map_<name>.png per map")
-    crop = _face_crop(rig)
+    crop = rig.face_region()
     maps = dict(rig.parametrization)
     plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
     plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop)

@@ -228,7 +228,8 @@ def plot_maps(mesh: PolyMesh, maps: dict, path, curvenet=None, view="front", cro
             for c, spline in zip(curvenet.curves, curve_splines(curvenet)):
                 s = np.linspace(0, spline.n_segments, 8 * spline.n_segments + 1)
                 pts = spline.evaluate(C[c.points], s) @ R.T
-                vals_c = spline.evaluate(w[c.points][:, None] * np.ones((1, 3)), s)[:, 0]
+                idx, wts = spline.stencil(s)
+                vals_c = (wts * w[c.points][idx]).sum(axis=1)
                 ax.scatter(pts[:, 0], pts[:, 1], c=vals_c, cmap=WHITE_RED, vmin=lo, vmax=hi,
                            s=4, zorder=3, linewidths=0)
             used = np.flatnonzero(curvenet.degrees() > 0)

@@ -243,7 +243,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     (['u', 'v', 'radial', 'depth'], True)
     """
     frame = mouth_frame(landmarks)
-    lv = landmark_vertices(mesh, landmarks, names=("mouth_corner_l", "mouth_corner_r", "chin"))
+    chin = landmark_vertices(mesh, landmarks, names=("chin",))["chin"]
     comp = int(mesh.components[seam.upper[0]])
     front = _FrontSurface(mesh, frame, comp)
     a = frame.half_width
@@ -350,7 +350,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         k = seam_at(seam_l, f)
         starts.append(seam_l[k])
         borders.append(bord_l[k])
-    chin_pt = add_v(lv["chin"])
+    chin_pt = add_v(chin)
     # The jaw line runs through the spokes of the lower face (the corner spokes and
     # those under the mouth), between extent and anchor, and through the chin. It
     # shares a point with each spoke it meets: curves that cross without a
