@@ -11,19 +11,7 @@ import pytest
 from facerig import io
 from facerig.errors import FacerigError, MeshError
 from facerig.mesh import PolyMesh
-
-
-def assets_dir() -> Path:
-    """The shared assets folder: ``$FACERIG_ASSETS``, else ``../shared/assets`` beside the repo."""
-    env = os.environ.get("FACERIG_ASSETS")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "assets"
-
-
-def asset(*parts: str) -> Path:
-    p = assets_dir().joinpath(*parts)
-    if not p.is_file():
-        pytest.skip(f"asset {p} not available")
-    return p
+from tests.conftest import asset
 
 
 @pytest.fixture
