@@ -136,7 +136,6 @@ class Parametrize(Node):
 
 def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     """Per-control offsets (mouth frame) of each control point at control value 1."""
-    one = np.ones(len(q))
     ex, ey, ez = np.eye(3)
     # Lip controls move the lips, not the back of the mouth: they fade with depth.
     reach = w["lip_reach"] * w["surface"]
@@ -159,7 +158,7 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         "lower_lip_depress_l": vec(D * w["side_l"], [0.0, -0.35, 0.03]),
         "lower_lip_depress_r": vec(D * w["side_r"], [0.0, -0.35, 0.03]),
         "lip_press": vec(D - U, 0.08 * ey) - vec(reach, 0.08 * ez),
-        "lips_part": vec(U - D, 0.12 * ey) + 0 * one[:, None],
+        "lips_part": vec(U - D, 0.12 * ey),
     }
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from facerig.errors import RigError
 from facerig.mesh import PolyMesh
@@ -220,7 +220,6 @@ def check_mouth_open(mesh: PolyMesh, seam: LipSeam, forward: np.ndarray, width: 
     e = mesh.edges[~on_seam[mesh.edges].any(axis=1)]
     n = mesh.n_points
     G = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    from scipy.sparse.csgraph import connected_components
     _, label = connected_components(G, directed=False)
     part = mesh.components == mesh.components[seam.upper[0]]
     labels, counts = np.unique(label[part & ~on_seam], return_counts=True)
