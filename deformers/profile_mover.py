@@ -81,7 +81,7 @@ from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError, FormatError
 from facerig.graph import Node, Port, register_node
 from facerig.mesh import PolyMesh
-from facerig.raster import curve_splines
+from facerig.raster import Raster, curve_splines, rasterize
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
@@ -121,24 +121,40 @@ def _skew(v: np.ndarray) -> np.ndarray:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
-def _perpendicular(t: np.ndarray) -> np.ndarray:
-    """(K, 3) unit vectors perpendicular to unit vectors ``t`` (crossed with
-    their least-aligned axis)."""
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-wise dot products of (3, K) arrays."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-wise cross products of (3, K) arrays."""
+    return np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
+def _unit3(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit columns and norms of a (3, K) array (zero columns give NaN)."""
+    n = np.sqrt(_dot3(v, v))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n, n
+
+
+def _perpendicular3(t: np.ndarray) -> np.ndarray:
+    """(3, K) unit vectors perpendicular to the unit columns of ``t`` (crossed
+    with their least-aligned axis)."""
     e = np.zeros_like(t)
-    e[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
-    return _unit(_cross(e, t))[0]
+    e[np.argmin(np.abs(t), axis=0), np.arange(t.shape[1])] = 1.0
+    return _unit3(_cross3(e, t))[0]
 
 
-def _apply_min_rotation(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Vectors ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b``."""
-    w = _cross(a, b)
-    c = np.einsum("kd,kd->k", a, b)
+def _apply_min_rotation3(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Columns ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b`` (all (3, K))."""
+    w = _cross3(a, b)
+    c = _dot3(a, b)
     flip = c < -1.0 + 1e-12
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = (c[:, None] * v + _cross(w, v)
-               + w * (np.einsum("kd,kd->k", w, v) / (1.0 + c))[:, None])
+        out = c * v + _cross3(w, v) + w * (_dot3(w, v) / (1.0 + c))
     if flip.any():
-        out[flip] = np.einsum("kij,kj->ki", _min_rotation(a[flip], b[flip]), v[flip])
+        out[:, flip] = np.einsum("kij,kj->ki", _min_rotation(a[:, flip].T, b[:, flip].T), v[:, flip].T).T
     return out
 
 
@@ -173,13 +189,12 @@ class _NetFrames:
     operations for any pose.
     """
 
-    def __init__(self, net: Curvenet, binding: Binding, cross: str = "affine"):
+    def __init__(self, net: Curvenet, raster: Raster, mesh: PolyMesh, cross: str = "affine"):
         self.cross = cross
-        raster = binding.raster
-        mesh = binding.mesh
         X = net.rest_positions
         M = raster.n_samples
         self.M = M
+        self.curve = raster.curve
         samples = raster.samples
         scale = mesh.mean_edge_length()
         splines = curve_splines(net)
@@ -313,9 +328,11 @@ class _NetFrames:
         self.span = span
         self.frac = np.clip(np.concatenate(frac), 0.0, 1.0) if frac else np.zeros(0)
         share = np.bincount(order, minlength=M)
-        self.gather = sp.csr_matrix((1.0 / share[order], (order, np.arange(len(order)))),
-                                    shape=(M, len(order)))
         self.framed = np.flatnonzero(share)
+        # Transport positions → framed samples (the mean where spans share one).
+        rank = np.cumsum(share > 0) - 1
+        self.gather = sp.csr_matrix((1.0 / share[order], (rank[order], np.arange(len(order)))),
+                                    shape=(len(self.framed), len(order)))
         self.span_start = np.asarray(span_start_br, dtype=np.int64)
         self.span_end = np.asarray(span_end_br, dtype=np.int64)
         self.has_end = np.flatnonzero(self.span_end >= 0)
@@ -336,10 +353,19 @@ class _NetFrames:
         # span's sum restarts at its first position.
         self.seg_begin = (np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K
                           else np.zeros(0, dtype=np.int64))
+        # The cross image of each span runs linearly from its start branch's to
+        # its end branch's: (1 − f) and f, gathered onto the samples.
+        spans = len(self.span_start)
+        self.cross_start = (self.gather @ sp.csr_matrix((1.0 - self.frac, (np.arange(K), span)),
+                                                        shape=(K, spans))).tocsr()
+        self.cross_end = (self.gather @ sp.csr_matrix((self.frac, (np.arange(K), span)),
+                                                      shape=(K, spans))).tocsr()
+        self.rest_ref = None
         if nb:
             self._set_rest(X, flat)
-        rest_n = self.evaluate(X)[2][self.framed]
-        bad = ~np.isfinite(rest_n).all(axis=1)
+        rest_n = self.evaluate(X)[2]
+        self.rest_ref = np.ascontiguousarray(rest_n[:, rank[order]])
+        bad = ~np.isfinite(rest_n).all(axis=0)
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
             raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
@@ -432,40 +458,48 @@ class _NetFrames:
         v = bt * bl[:, None]
         corner = np.stack([v, v[self.next], m], axis=-1)
         valid = ~flat
-        self.corner_inv = np.zeros((self.nb, 3, 3))
-        self.corner_inv[valid] = np.linalg.inv(corner[valid])
-        # A branch's cross image averages the affine maps of its two side corners.
-        self.pair_i = np.repeat(np.arange(self.nb), 2)
-        self.pair_j = self.side.ravel()
-        self.pair_mean = sp.csr_matrix((np.full(2 * self.nb, 0.5), (self.pair_i, np.arange(2 * self.nb))),
-                                       shape=(self.nb, 2 * self.nb))
+        inv = np.zeros((self.nb, 3, 3))
+        inv[valid] = np.linalg.inv(corner[valid])
+        # A branch's cross image averages the affine maps of its two side
+        # corners j applied to its rest cross direction x:
+        #     A_j x = v_j (a_j0·x) + v_next(j) (a_j1·x) + m_j s_j (a_j2·x),
+        # a_jc the rows of corner j's inverse rest frame. The dot products are
+        # fixed, so the image is two sparse combinations of v and m s a frame.
+        pair_i, pair_j = np.repeat(np.arange(self.nb), 2), self.side.ravel()
+        w = 0.5 * np.einsum("pcd,pd->pc", inv[pair_j], self.rest_cross[pair_i])
+        shape = (self.nb, self.nb)
+        self.cross_from_v = sp.csr_matrix((np.concatenate([w[:, 0], w[:, 1]]),
+                                           (np.tile(pair_i, 2), np.concatenate([pair_j, self.next[pair_j]]))),
+                                          shape=shape)
+        self.cross_from_m = sp.csr_matrix((w[:, 2], (pair_i, pair_j)), shape=shape)
 
     def evaluate(self, C: np.ndarray):
         """Per-sample tangent, length, normal and cross-direction image for control points ``C``.
 
+        Per-sample vectors are laid out as (3, M) rows x, y, z: this is the
+        hot loop of a frame, and whole-row arithmetic is several times faster
+        than row-wise operations on (M, 3).
+
         Returns
         -------
-        t : (M, 3) unit tangents
+        t : (3, M) unit tangents
         length : (M,) tangent lengths (finite differences)
-        n : (M, 3) unit normals (NaN on isolated curves)
-        cross : (M, 3) image of the rest cross direction ``n̆ × t̆`` in the posed
-            frame ``(t, n × t, n)`` (NaN on isolated curves); ``(0, 1, 0)`` at rest
+        n : (3, F) unit normals of the framed samples (``framed``: those on
+            curves with an intersection)
+        cross : (3, F) image of the rest cross direction ``n̆ × t̆`` in the posed
+            frame ``(t, n × t, n)`` at the framed samples; ``(0, 1, 0)`` at rest
         """
-        t, length = _unit(self.T_op @ C)
-        n = np.full_like(t, np.nan)
-        cross = np.full_like(t, np.nan)
+        t, length = _unit3(np.ascontiguousarray((self.T_op @ C).T))
         if self.nb == 0:
-            return t, length, n, cross
+            return t, length, np.zeros((3, 0)), np.zeros((3, 0))
         bt, bl, m, cn, bn, bw = self._branches(C)
         if self.cross == "affine":
             # Each corner's two branch vectors and its normal map affinely from
             # rest; that map, applied to the branch's rest cross direction,
             # keeps the shear that orthogonal frames with widths lose.
             nxt = self.next
-            v = bt * bl[:, None]
             scale = np.sqrt(bl * bl[nxt] / (self.rest_bl * self.rest_bl[nxt]))
-            Fc = np.stack([v, v[nxt], m * scale[:, None]], axis=-1) @ self.corner_inv
-            img = self.pair_mean @ np.einsum("kij,kj->ki", Fc[self.pair_j], self.rest_cross[self.pair_i])
+            img = self.cross_from_v @ (bt * bl[:, None]) + self.cross_from_m @ (m * scale[:, None])
             coords = np.stack([np.einsum("bd,bd->b", img, bt),
                                np.einsum("bd,bd->b", img, _cross(bn, bt)),
                                np.einsum("bd,bd->b", img, bn)], axis=1)
@@ -479,42 +513,52 @@ class _NetFrames:
         # r_{k-1} to r_k turned by Δψ_k about t_k, and since R_k commutes with
         # turning about the tangent, the transported normal is r_k turned by
         # the running sum of Δψ along the span.
-        order = self.order
-        tk = t[order]
-        ref = _perpendicular(tk)
-        prev_t = t[self.prev_src]
-        prev_t[self.first_pos] = self.first_sign[:, None] * bt[self.span_start]
-        prev_v = np.roll(ref, 1, axis=0)
-        prev_v[self.first_pos] = bn[self.span_start]
-        carried = _apply_min_rotation(prev_t, tk, prev_v)
-        dpsi = np.arctan2(np.einsum("kd,kd->k", _cross(ref, carried), tk),
-                          np.einsum("kd,kd->k", ref, carried))
+        tk = t[:, self.order]
+        ref = self._reference(tk)
+        side = _cross3(tk, ref)
+        prev_t = t[:, self.prev_src]
+        prev_t[:, self.first_pos] = self.first_sign * bt[self.span_start].T
+        prev_v = np.empty_like(ref)
+        prev_v[:, 1:] = ref[:, :-1]
+        prev_v[:, self.first_pos] = bn[self.span_start].T
+        carried = _apply_min_rotation3(prev_t, tk, prev_v)
+        dpsi = np.arctan2(_dot3(carried, side), _dot3(carried, ref))
         total = np.cumsum(dpsi)
         psi = total - (total - dpsi)[self.seg_begin]
         theta = np.zeros(len(self.span_start))
         if len(self.has_end):
             last = self.last_pos
-            u_last = (np.cos(psi[last])[:, None] * ref[last]
-                      + np.sin(psi[last])[:, None] * _cross(tk[last], ref[last]))
-            te = -bt[self.span_end[self.has_end]]
-            ue = _apply_min_rotation(tk[last], te, u_last)
-            nb = bn[self.span_end[self.has_end]]
-            theta[self.has_end] = np.arctan2(np.einsum("kd,kd->k", ue, _cross(nb, te)),
-                                             np.einsum("kd,kd->k", ue, nb))
+            u_last = np.cos(psi[last]) * ref[:, last] + np.sin(psi[last]) * side[:, last]
+            te = -bt[self.span_end[self.has_end]].T
+            ue = _apply_min_rotation3(tk[:, last], te, u_last)
+            nb = bn[self.span_end[self.has_end]].T
+            theta[self.has_end] = np.arctan2(_dot3(ue, _cross3(nb, te)), _dot3(ue, nb))
         phi = psi + theta[self.span] * self.frac
-        nk = np.cos(phi)[:, None] * ref + np.sin(phi)[:, None] * _cross(tk, ref)
+        nk = np.cos(phi) * ref + np.sin(phi) * side
         # Cross coordinates in the curve's direction: a backward branch's
         # frame has t and n × t reversed, which flips the normal component.
-        ca = coords[self.span_start] * np.stack([np.ones_like(self.span_sign), np.ones_like(self.span_sign),
-                                                 self.span_sign], axis=1)
+        ca = coords[self.span_start]
+        ca[:, 2] *= self.span_sign
         cb = np.where((self.span_end >= 0)[:, None], coords[self.span_end] * [1.0, 1.0, -1.0], ca)
-        ck = ca[self.span] + self.frac[:, None] * (cb - ca)[self.span]
-        f = self.framed
-        nf = (self.gather @ nk)[f]
-        nf -= np.einsum("kd,kd->k", nf, t[f])[:, None] * t[f]
-        n[f], _ = _unit(nf)
-        cross[f] = (self.gather @ ck)[f]
-        return t, length, n, cross
+        n = (self.gather @ nk.T).T
+        tf = t[:, self.framed]
+        n -= _dot3(n, tf) * tf
+        # The cross image interpolates linearly along each span: one sparse map.
+        cross = (self.cross_start @ ca + self.cross_end @ cb).T
+        return t, length, _unit3(n)[0], cross
+
+    def _reference(self, tk: np.ndarray) -> np.ndarray:
+        """(3, K) unit perpendiculars to tangents ``tk``: the rest normals made
+        perpendicular, or, where a tangent has turned nearly onto its rest
+        normal, the cross product with its least-aligned axis."""
+        if self.rest_ref is None:
+            return _perpendicular3(tk)
+        r = self.rest_ref - _dot3(self.rest_ref, tk) * tk
+        r, norm = _unit3(r)
+        weak = norm < 0.25
+        if weak.any():
+            r[:, weak] = _perpendicular3(tk[:, weak])
+        return r
 
 
 # ---------------------------------------------------------------------------
@@ -538,6 +582,13 @@ class ProfileMover:
     binding : Binding, optional
         A binding of ``curvenet`` to ``mesh`` to reuse (e.g. the
         parametrization's), so the matrix is factorized once for both.
+    cross : {"affine", "width"}
+        How the cross direction is mapped (see the module docstring).
+    frame_density : float
+        Frames per mean edge length along each curve (1 by default). Frames
+        are smooth along a curve, so they are evaluated on a rasterization
+        this dense and interpolated linearly by arc length to the binding's
+        samples; at ``frame_density >= density`` every sample gets its own.
 
     Attributes
     ----------
@@ -558,9 +609,12 @@ class ProfileMover:
     """
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
-                 density: float = 5.0, binding: Binding | None = None, cross: str = "affine"):
+                 density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
+                 frame_density: float = 1.0):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
+        if not (np.isfinite(frame_density) and frame_density > 0):
+            raise CurvenetError(f"frame_density must be a positive number, got {frame_density!r}")
         if binding is None:
             binding = Binding(mesh, curvenet, kappa=kappa, density=density)
         else:
@@ -576,45 +630,75 @@ class ProfileMover:
         self.binding = binding
         self.kappa = binding.kappa
         self.density = binding.density
+        self.cross = cross
+        self.frame_density = float(frame_density)
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
-        self.cross = cross
-        self._frames = _NetFrames(curvenet, binding, cross)
+        fine = binding.raster
+        coarse = fine if frame_density >= binding.density else rasterize(curvenet, frame_density)
+        self._frames = _NetFrames(curvenet, coarse, mesh, cross)
         t, length, n, _ = self._frames.evaluate(self.rest_controls)
         self._rest_t, self._rest_l = t, length
-        self._rest_frame = np.stack([t, _cross(n, t), n], axis=-1)
-        self._rest_samples = binding.raster.samples
+        # Rest frame columns t̆, n̆ × t̆, n̆ as (column, xyz, sample), framed samples only.
+        tf = t[:, self._frames.framed]
+        self._rest_frame = np.stack([tf, _cross3(n, tf), n])
+        self._rest_samples = fine.samples
+        self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
+        self._kBt_rest = self._kBt @ fine.samples
         # Each sample's rest offset from its closest surface point.
         self._offset = self._rest_samples - binding.B @ self.rest_points
-        # κBᵀ, and the held rows, for solving with the factor directly (no copies).
-        self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
-        self._held = np.flatnonzero(binding.held)
-        # The binding's own per-face blocks: the position solve's matrix is then
-        # exactly its L + κBᵀB, and L_f is not computed twice.
+        self._interp = sp.identity(fine.n_samples, format="csr") if coarse is fine else _arc_interpolation(curvenet, fine, coarse)
+        self._frame_ops = self._sample_operators(self._interp)
+        self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
-        # Faces of held parts only feed held rows, which are zeroed: drop them
-        # from the per-frame products (on ICT, half the points are held).
-        live = ~binding.held[mesh.face_indices[mesh.face_offsets[:-1]]]
-        self._face_mean = sp.csr_matrix(self._face_mean[live])
-        self._face_rhs = sp.csr_matrix(self._face_rhs[:, np.repeat(live, 3)])
 
     def _face_operators(self, blocks) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-        """Face averaging (F × N) and the right-hand side map (N × 3F) ``Σ_f L_f X̆_f G_fᵀ``."""
+        """Face averaging (F' × N) and the right-hand side map (N × 3F') ``Σ_f L_f X̆_f F_fᵀ``.
+
+        ``mean @ g`` gives each face's mean of the interpolated ``g``; its rows
+        reshaped to (3F', 3) feed ``rhs``. The binding's own per-face blocks are
+        used, so the position solve's matrix is exactly its ``L + κBᵀB``. Only
+        faces of reached parts are kept (F' of them): held faces would only
+        feed held rows, which must stay 0. Two products are cheaper than their
+        (denser) composition.
+        """
         mesh = self.mesh
-        nf = mesh.n_faces
-        mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face], (mesh.corner_face, mesh.face_indices)),
-                             shape=(nf, mesh.n_points))
+        live = np.flatnonzero(~self.binding.held[mesh.face_indices[mesh.face_offsets[:-1]]])
+        slot = np.full(mesh.n_faces, -1)
+        slot[live] = np.arange(len(live))
         rows, cols, vals = [], [], []
         for faces, idx, Lf in blocks:
+            keep = slot[faces] >= 0
+            faces, idx, Lf = slot[faces[keep]], idx[keep], Lf[keep]
             n = idx.shape[1]
             K = Lf @ self.rest_points[idx]                                  # (F, n, 3)
             rows.append(np.repeat(idx, 3, axis=1).ravel())
-            cols.append((3 * faces[:, None, None] + np.arange(3)).repeat(n, axis=1).reshape(len(faces), -1).ravel())
-            vals.append(K.reshape(len(faces), -1).ravel())
+            cols.append((3 * faces[:, None, None] + np.arange(3)).repeat(n, axis=1).ravel())
+            vals.append(K.ravel())
         rhs = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                            shape=(mesh.n_points, 3 * nf))
+                            shape=(mesh.n_points, 3 * len(live)))
+        corner = slot[mesh.corner_face]
+        keep = corner >= 0
+        mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face[keep]],
+                              (corner[keep], mesh.face_indices[keep])), shape=(len(live), mesh.n_points))
         return mean, rhs
+
+    def _sample_operators(self, P: sp.csr_matrix) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """Right-hand side maps for gradients given at P's columns.
+
+        ``κBᵀP`` maps them to the interpolation's right-hand side;
+        ``[−κBᵀQ | κBᵀS]`` maps them, stacked on the control points, to the
+        position solve's sample terms: the posed samples minus the carried
+        rest offsets ``Σ_b (F − I)_ab (q̆ − p̆)_b``.
+        """
+        P = sp.csr_matrix(P)
+        rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+        Q = sp.csr_matrix(((P.data[:, None] * self._offset[rows]).ravel(),
+                           (np.repeat(rows, 3), (3 * P.indices[:, None] + np.arange(3)).ravel())),
+                          shape=(P.shape[0], 3 * P.shape[1]))
+        samples = sp.hstack([-Q, self.binding.S]).tocsr()
+        return (self._kBt @ P).tocsr(), (self._kBt @ samples).tocsr()
 
     def gradients(self, control_points: np.ndarray) -> np.ndarray:
         """Per-sample deformation gradients ``F`` (M, 3, 3) for posed control points.
@@ -626,35 +710,52 @@ class ProfileMover:
         Returns
         -------
         (M, 3, 3) array
+            One per binding sample (interpolated from the frames).
+
+        Examples
+        --------
+        >>> from facerig.mesh import PolyMesh
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> net = Curvenet(m)
+        >>> _ = net.add_curve(net.add_points(vertices=[0, 2]))
+        >>> F = ProfileMover(m, net).gradients(2.0 * net.rest_positions)
+        >>> bool(np.allclose(F, 2.0 * np.eye(3)))
+        True
         """
         C = self._check(control_points)
-        return self._gradient_offsets(C) + np.eye(3)
+        G = self._interp @ self._gradient_offsets(C)
+        return G.reshape(-1, 3, 3).transpose(0, 2, 1) + np.eye(3)
 
     def _gradient_offsets(self, C: np.ndarray) -> np.ndarray:
-        """``F − I`` per sample (exactly 0-ish at rest: same operations, same bits)."""
+        """``F − I`` per frame as (K, 9) rows, column ``3b + a`` holding entry ``(a, b)``
+        (exactly 0-ish at rest: same operations, same bits)."""
         fr = self._frames
         t, length, n, cross = fr.evaluate(C)
         stretch = length / self._rest_l
-        G = np.empty((fr.M, 3, 3))
         k = fr.framed
-        if len(k):
-            tk, nk, ck, sk = t[k], n[k], cross[k], stretch[k]
-            side = ck[:, :1] * tk + ck[:, 1:2] * _cross(nk, tk) + ck[:, 2:] * nk
-            # Normal scale √(l w): the area ratio's square root (w is the cross
-            # image's part perpendicular to t).
-            up = np.sqrt(np.abs(sk * ck[:, 1]))[:, None] * nk
-            frame = np.stack([sk[:, None] * tk, side, up], axis=-1)
-            G[k] = frame @ self._rest_frame[k].transpose(0, 2, 1)
-        i = fr.iso
-        if len(i):
-            G[i] = stretch[i, None, None] * _min_rotation(self._rest_t[i], t[i])
-        G -= np.eye(3)
-        bad = ~np.isfinite(G).all(axis=(1, 2))
-        if bad.any():
-            c = self.curvenet.curves[int(self.binding.raster.curve[np.flatnonzero(bad)[0]])].name
+        tk, sk = t[:, k], stretch[k]
+        side = cross[0] * tk + cross[1] * _cross3(n, tk) + cross[2] * n
+        # Normal scale √(l w): the area ratio's square root (w is the cross
+        # image's part perpendicular to t).
+        up = np.sqrt(np.abs(sk * cross[1])) * n
+        # F = [s t, side, up] · [t̆, n̆ × t̆, n̆]ᵀ (the rest frame is orthonormal),
+        # laid out (frame, b, a) so that rows read F_ab at column 3b + a.
+        Gk = np.einsum("jak,jbk->kba", np.stack([sk * tk, side, up]), self._rest_frame).reshape(-1, 9)
+        if len(fr.iso):
+            i = fr.iso
+            Gt = np.empty((fr.M, 9))
+            Gt[k] = Gk
+            R = stretch[i, None, None] * _min_rotation(self._rest_t[:, i].T, t[:, i].T)
+            Gt[i] = R.transpose(0, 2, 1).reshape(-1, 9)
+        else:
+            Gt = Gk
+        Gt[:, [0, 4, 8]] -= 1.0
+        if not np.isfinite(Gt).all():
+            bad = np.flatnonzero(~np.isfinite(Gt).all(axis=1))[0]
+            c = self.curvenet.curves[int(fr.curve[bad])].name
             raise CurvenetError(f"curve '{c}' collapses in this pose (its samples meet, or its "
                                 "branches at an intersection line up)")
-        return G
+        return Gt
 
     def _check(self, control_points) -> np.ndarray:
         C = np.asarray(control_points, dtype=np.float64)
@@ -682,7 +783,7 @@ class ProfileMover:
         See the module docstring.
         """
         C = self._check(control_points)
-        return self._solve(C, self._gradient_offsets(C))
+        return self._solve(C, self._gradient_offsets(C), self._frame_ops)
 
     def deform_with(self, control_points: np.ndarray, gradients: np.ndarray) -> np.ndarray:
         """Mesh points for posed control points and given per-sample gradients.
@@ -695,7 +796,7 @@ class ProfileMover:
         ----------
         control_points : (P, 3) array_like
         gradients : (M, 3, 3) array_like
-            One deformation gradient per sample.
+            One deformation gradient per binding sample.
 
         Returns
         -------
@@ -705,22 +806,54 @@ class ProfileMover:
         F = np.asarray(gradients, dtype=np.float64)
         if F.shape != (self.binding.raster.n_samples, 3, 3):
             raise CurvenetError(f"expected ({self.binding.raster.n_samples}, 3, 3) gradients, got {F.shape}")
-        return self._solve(C, F - np.eye(3))
+        if self._sample_ops is None:
+            self._sample_ops = self._sample_operators(sp.identity(len(F), format="csr"))
+        Gt = np.ascontiguousarray((F - np.eye(3)).transpose(0, 2, 1)).reshape(-1, 9)
+        return self._solve(C, Gt, self._sample_ops)
 
-    def _solve(self, C: np.ndarray, G: np.ndarray) -> np.ndarray:
-        """The two solves, for control points C and per-sample F − I."""
+    def _solve(self, C: np.ndarray, Gt: np.ndarray, ops) -> np.ndarray:
+        """The two solves, for control points C and F − I (rows as from
+        :meth:`_gradient_offsets`) at the columns of ``ops``.
+
+        Every operator has zero rows on held points (no sample reaches them and
+        their faces are left out), so they take displacement 0 from the
+        binding's identity rows. Column ``3b + a`` holds ``F_ab``, so rows
+        reshape straight into (3K, 3) blocks.
+        """
         b = self.binding
-        M = len(G)
-        # Columns ordered (a, b) so that the per-face rows reshape straight into
-        # (3F, 3). Held points take displacement 0 (the binding's identity rows).
-        rhs = self._kBt @ G.transpose(0, 2, 1).reshape(M, 9)
-        rhs[self._held] = 0.0
-        g = b.factor.solve(rhs)
+        to_rhs, to_samples = ops
+        g = b.factor.solve(to_rhs @ Gt)
         rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
-        move = (b.S @ C - self._rest_samples) - np.einsum("mij,mj->mi", G, self._offset)
-        rhs += self._kBt @ move
-        rhs[self._held] = 0.0
-        return self.rest_points + b.factor.solve(rhs)
+        rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
+        rhs -= self._kBt_rest
+        x = b.factor.solve(rhs)
+        x += self.rest_points
+        return x
+
+
+def _arc_interpolation(net: Curvenet, fine: Raster, coarse: Raster) -> sp.csr_matrix:
+    """(M_fine × M_coarse) linear interpolation by arc length along each curve.
+
+    Both rasters space their samples evenly by arc length, so a sample's
+    nominal arc fraction (``i / (m − 1)`` open, ``i / m`` closed) places it;
+    the map is symmetric under reversing a curve, as the rasters are.
+    """
+    rows, cols, vals = [], [], []
+    for c, fs, cs in zip(net.curves, fine.slices, coarse.slices):
+        m, mc, closed = fs.stop - fs.start, cs.stop - cs.start, c.closed
+        i = np.arange(m)
+        # Open curves have a sample at both ends; closed ones wrap.
+        x = i * (mc / m) if closed else i * ((mc - 1) / (m - 1))
+        j0 = np.minimum(np.floor(x).astype(np.int64), mc - 1 if closed else mc - 2)
+        w = x - j0
+        j1 = (j0 + 1) % mc if closed else j0 + 1
+        rows += [fs.start + i, fs.start + i]
+        cols += [cs.start + j0, cs.start + j1]
+        vals += [1.0 - w, w]
+    P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(fine.n_samples, coarse.n_samples))
+    P.eliminate_zeros()
+    return P
 
 
 # ---------------------------------------------------------------------------

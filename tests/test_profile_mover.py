@@ -149,7 +149,7 @@ def test_isolated_curve_translates_and_scales_exactly():
     ids = net.add_points(positions=[[-0.5, -0.2, 0.3], [0, 0.1, 0.3], [0.5, -0.2, 0.3]])
     net.add_curve(ids, name="brow")
     mover = ProfileMover(mesh, net)
-    assert len(mover._frames.iso) == mover.binding.raster.n_samples
+    assert len(mover._frames.iso) == mover._frames.M
     C = net.rest_positions
     d = mesh.bounding_box_diagonal()
     assert np.abs(mover.deform(C) - mesh.points).max() <= 1e-9 * d
