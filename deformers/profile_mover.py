@@ -513,10 +513,11 @@ class _NetFrames:
         # r_{k-1} to r_k turned by Δψ_k about t_k, and since R_k commutes with
         # turning about the tangent, the transported normal is r_k turned by
         # the running sum of Δψ along the span.
-        tk = t[:, self.order]
+        # np.take: several times faster than [:, idx] on (3, K) arrays.
+        tk = np.take(t, self.order, axis=1)
         ref = self._reference(tk)
         side = _cross3(tk, ref)
-        prev_t = t[:, self.prev_src]
+        prev_t = np.take(t, self.prev_src, axis=1)
         prev_t[:, self.first_pos] = self.first_sign * bt[self.span_start].T
         prev_v = np.empty_like(ref)
         prev_v[:, 1:] = ref[:, :-1]
@@ -528,9 +529,9 @@ class _NetFrames:
         theta = np.zeros(len(self.span_start))
         if len(self.has_end):
             last = self.last_pos
-            u_last = np.cos(psi[last]) * ref[:, last] + np.sin(psi[last]) * side[:, last]
+            u_last = np.cos(psi[last]) * np.take(ref, last, axis=1) + np.sin(psi[last]) * np.take(side, last, axis=1)
             te = -bt[self.span_end[self.has_end]].T
-            ue = _apply_min_rotation3(tk[:, last], te, u_last)
+            ue = _apply_min_rotation3(np.take(tk, last, axis=1), te, u_last)
             nb = bn[self.span_end[self.has_end]].T
             theta[self.has_end] = np.arctan2(_dot3(ue, _cross3(nb, te)), _dot3(ue, nb))
         phi = psi + theta[self.span] * self.frac
@@ -541,7 +542,7 @@ class _NetFrames:
         ca[:, 2] *= self.span_sign
         cb = np.where((self.span_end >= 0)[:, None], coords[self.span_end] * [1.0, 1.0, -1.0], ca)
         n = (self.gather @ nk.T).T
-        tf = t[:, self.framed]
+        tf = np.take(t, self.framed, axis=1)
         n -= _dot3(n, tf) * tf
         # The cross image interpolates linearly along each span: one sparse map.
         cross = (self.cross_start @ ca + self.cross_end @ cb).T
@@ -733,7 +734,7 @@ class ProfileMover:
         t, length, n, cross = fr.evaluate(C)
         stretch = length / self._rest_l
         k = fr.framed
-        tk, sk = t[:, k], stretch[k]
+        tk, sk = np.take(t, k, axis=1), stretch[k]
         side = cross[0] * tk + cross[1] * _cross3(n, tk) + cross[2] * n
         # Normal scale √(l w): the area ratio's square root (w is the cross
         # image's part perpendicular to t).
