@@ -9,8 +9,8 @@ largest displacement), relative to the sculpt's mean displacement there —
 next to harmonic interpolation of the displacements on the same net and
 factor.
 
-Timing: per-frame ``deform`` next to the bare triangular solves of the same
-factor with 12 right-hand sides, medians of repeated runs in one process, on
+Timing: per-frame ``deform`` next to the two bare triangular solves it needs
+on the same factor (9 and 3 right-hand sides), medians of repeated runs in one process, on
 the ICT head and the procedural default face at three sizes.
 
 Run ``python -m benchmarks.profile_mover [--quick]``; writes
@@ -529,22 +529,27 @@ def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None
         rng = np.random.default_rng(0)
         C = C + 0.05 * mesh.mean_edge_length() * rng.normal(size=C.shape)
     rhs = np.random.default_rng(1).normal(size=(mesh.n_points, 12))
-    # Alternate the two, call by call, so drifts in machine load hit both alike.
-    t_solve, t_deform = [], []
+    rhs9, rhs3 = np.ascontiguousarray(rhs[:, :9]), np.ascontiguousarray(rhs[:, 9:])
+    # Alternate the three, call by call, so drifts in machine load hit all alike.
+    t_solve, t_pair, t_deform = [], [], []
     binding.factor.solve(rhs)
     mover.deform(C)
     for _ in range(3 * repeat):
         t0 = time.perf_counter()
         binding.factor.solve(rhs)
         t1 = time.perf_counter()
-        mover.deform(C)
+        binding.factor.solve(rhs9)
+        binding.factor.solve(rhs3)
         t2 = time.perf_counter()
+        mover.deform(C)
+        t3 = time.perf_counter()
         t_solve.append(t1 - t0)
-        t_deform.append(t2 - t1)
-    ts, td = float(np.median(t_solve)), float(np.median(t_deform))
+        t_pair.append(t2 - t1)
+        t_deform.append(t3 - t2)
+    ts, tp, td = (float(np.median(v)) for v in (t_solve, t_pair, t_deform))
     return {"label": label, "points": mesh.n_points, "samples": binding.raster.n_samples,
-            "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts, "deform": td,
-            "ratio": td / ts}
+            "frames": mover._frames.M, "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts,
+            "solve9_3": tp, "deform": td, "ratio": td / tp}
 
 
 def fidelity_section(mesh: PolyMesh, net: Curvenet, landmarks: dict) -> list[str]:
@@ -635,16 +640,20 @@ def main(argv=None) -> int:
         pass
     lines += ["## Per-frame cost", "",
               "`deform` = one frame (frames from the net, 9-column solve for F, 3-column solve for "
-              "positions); `solve ×12` = `binding.factor.solve` of one (N, 12) right-hand side on the "
-              "same factor; ratio = deform / solve ×12 (goal ≤ 1.5). Medians of "
-              f"{3 * repeat} runs of each, alternating call by call. Bind = `Binding(...)` (raster, closest points, Laplacian, "
-              "factorization); factor = refactorizing its matrix alone; precompute = `ProfileMover(..., "
-              "binding=...)`.", "",
-              "| mesh | points | samples | bind (s) | factor (s) | precompute (s) | solve ×12 (ms) | deform (ms) | ratio |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "positions); `solves 9+3` = the two bare triangular solves a frame needs, on the same "
+              "factor (`binding.factor.solve` of an (N, 9) and then of an (N, 3) right-hand side); ratio = deform / solves 9+3 (goal ≤ 1.5). `solve ×12` = one "
+              "(N, 12) solve, for reference: cheaper than 9+3, but a frame cannot use it, since its "
+              f"second solve needs the first's result. Medians of {3 * repeat} runs of each, alternating "
+              "call by call. Bind = `Binding(...)` (raster, closest points, Laplacian, factorization); "
+              "factor = refactorizing its matrix alone; precompute = `ProfileMover(..., binding=...)`; "
+              "frames = frame samples (`frame_density` = 1 per mean edge).", "",
+              "| mesh | points | samples | frames | bind (s) | factor (s) | precompute (s) | solve ×12 (ms) "
+              "| solves 9+3 (ms) | deform (ms) | ratio |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in timing:
-        lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['bind']:.3f} | {r['factor']:.3f} | "
-                     f"{r['pre']:.3f} | {1e3 * r['solve12']:.2f} | {1e3 * r['deform']:.2f} | {r['ratio']:.2f} |")
+        lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['frames']} | {r['bind']:.3f} | "
+                     f"{r['factor']:.3f} | {r['pre']:.3f} | {1e3 * r['solve12']:.2f} | {1e3 * r['solve9_3']:.2f} | "
+                     f"{1e3 * r['deform']:.2f} | {r['ratio']:.2f} |")
     text = "\n".join(lines) + "\n"
     (RESULTS / "profile_mover.md").write_text(text)
     print(text)

@@ -31,6 +31,12 @@ like the width: orthogonal frames cannot represent shear across a curve, and
 on the ICT sculpts that is most of what the frames miss (see
 ``benchmarks/profile_mover.py``). Both keep the exact properties below.
 
+Frames are smooth along a curve, so they are evaluated on a rasterization
+of ``frame_density`` samples per mean edge (1 by default, a fifth of the
+binding's) and interpolated linearly by arc length to the binding's samples:
+on the ICT sculpts this moves the fidelity median from 0.096 to 0.098
+(harmonic interpolation: 0.109) and cuts the frame work about fivefold.
+
 A sample at an intersection belongs to the spans on either side and takes
 the mean of their normals and cross images, so the result does not depend
 on the direction a curve runs (mirror-symmetric input gives mirror-symmetric
@@ -123,7 +129,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Column-wise dot products of (3, K) arrays."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return np.einsum("ij,ij->j", a, b)
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -150,10 +156,10 @@ def _apply_min_rotation3(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndar
     """Columns ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b`` (all (3, K))."""
     w = _cross3(a, b)
     c = _dot3(a, b)
-    flip = c < -1.0 + 1e-12
     with np.errstate(invalid="ignore", divide="ignore"):
         out = c * v + _cross3(w, v) + w * (_dot3(w, v) / (1.0 + c))
-    if flip.any():
+    if len(c) and c.min() < -1.0 + 1e-12:
+        flip = c < -1.0 + 1e-12
         out[:, flip] = np.einsum("kij,kj->ki", _min_rotation(a[:, flip].T, b[:, flip].T), v[:, flip].T).T
     return out
 
@@ -556,8 +562,8 @@ class _NetFrames:
             return _perpendicular3(tk)
         r = self.rest_ref - _dot3(self.rest_ref, tk) * tk
         r, norm = _unit3(r)
-        weak = norm < 0.25
-        if weak.any():
+        if len(norm) and norm.min() < 0.25:
+            weak = norm < 0.25
             r[:, weak] = _perpendicular3(tk[:, weak])
         return r
 
@@ -897,9 +903,10 @@ class ProfileMoverNode(Node):
         return {"points": self.mover.deform(control_points)}
 
     def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
-        """The curvenet (its own JSON format), kappa and density."""
+        """The curvenet (its own JSON format), kappa, density, cross mode and frame density."""
         m = self.mover
-        return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross}
+        return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross,
+                "frame_density": m.frame_density}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -915,12 +922,16 @@ class ProfileMoverNode(Node):
         try:
             kappa, density = float(data["kappa"]), float(data["density"])
             cross = str(data.get("cross", "affine"))
+            # Files from before frame_density framed every sample.
+            frame_density = float(data.get("frame_density", density))
             shared = context.get("binding") if isinstance(context, Mapping) else None
             if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
                     and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
-                return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross))
+                return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross,
+                                        frame_density=frame_density))
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
-            return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross))
+            return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
+                                    frame_density=frame_density))
         except (KeyError, TypeError, ValueError) as e:
             if isinstance(e, FormatError):
                 raise

@@ -208,10 +208,26 @@ def test_degenerate_nets_are_refused_naming_the_curve():
         ProfileMover(mesh, spider_net(mesh), cross="shear")
 
 
+def test_frames_on_a_coarser_raster_follow_the_per_sample_frames():
+    mesh, _ = mirror_grid(kind="quad")
+    net = spider_net(mesh)
+    b = Binding(mesh, net)
+    every = ProfileMover(mesh, net, binding=b, frame_density=b.density)
+    coarse = ProfileMover(mesh, net, binding=b)
+    assert every._frames.M == b.raster.n_samples
+    assert coarse._frames.M < 0.3 * b.raster.n_samples
+    C = smooth_pose(net.rest_positions)
+    d = np.linalg.norm(every.deform(C) - mesh.points, axis=1).max()
+    diff = np.linalg.norm(coarse.deform(C) - every.deform(C), axis=1).max()
+    assert 0 < diff < 0.05 * d
+    with pytest.raises(CurvenetError, match="frame_density"):
+        ProfileMover(mesh, net, binding=b, frame_density=0.0)
+
+
 def test_node_round_trip(tmp_path):
     mesh, _ = mirror_grid(k=6, ny=10)
     net = spider_net(mesh)
-    node = ProfileMoverNode(ProfileMover(mesh, net, kappa=3.0, cross="width"))
+    node = ProfileMoverNode(ProfileMover(mesh, net, kappa=3.0, cross="width", frame_density=2.0))
     g = Graph()
     g.add(node, "mover")
     C = smooth_pose(net.rest_positions)
@@ -223,7 +239,7 @@ def test_node_round_trip(tmp_path):
     g2.set("mover.control_points", C)
     assert np.abs(g2.get("mover.points") - want).max() < 1e-12
     loaded = g2.nodes["mover"].mover
-    assert loaded.kappa == 3.0 and loaded.cross == "width"
+    assert loaded.kappa == 3.0 and loaded.cross == "width" and loaded.frame_density == 2.0
     with pytest.raises(FormatError, match="mesh"):
         Graph.load(path)
 
