@@ -183,15 +183,21 @@ class MouthPoser(Node):
         self.rest_world = np.asarray(rest_world, float)
         self.local = frame.to_local(self.rest)
         self.axes = np.stack([frame.x, frame.y, frame.z])
+        self._weights = None
 
     def compute(self, transforms, **inputs) -> dict:
         w = {k: np.asarray(inputs[k]) for k in NET_REMAPS}
-        basis = _offset_basis(self.local, self.frame.half_width, w)
-        offset = sum(float(inputs[c]) * basis[c] for c in LIP_CONTROLS)
-        lipped = self.rest + np.asarray(offset) @ self.axes
-        jw = np.clip(w["jaw_weight"] * w["jaw_reach"], 0.0, 1.0)
-        weights = SkinWeights.from_dense(np.stack([1 - jw, jw], axis=1))
-        return {"control_points": skin(lipped, weights, self.rest_world, transforms)}
+        # The weights change only when a map or remap is edited; a pose changes
+        # only control values, so the per-control offsets are kept between poses.
+        if self._weights is None or any(not np.array_equal(w[k], self._weights[k]) for k in NET_REMAPS):
+            basis = _offset_basis(self.local, self.frame.half_width, w)
+            self._basis = np.stack([basis[c] @ self.axes for c in LIP_CONTROLS])
+            jw = np.clip(w["jaw_weight"] * w["jaw_reach"], 0.0, 1.0)
+            self._skin = SkinWeights.from_dense(np.stack([1 - jw, jw], axis=1))
+            self._weights = w
+        values = np.array([float(inputs[c]) for c in LIP_CONTROLS])
+        lipped = self.rest + np.tensordot(values, self._basis, axes=1)
+        return {"control_points": skin(lipped, self._skin, self.rest_world, transforms)}
 
     def to_json(self, arrays):
         arrays["rest"] = self.rest
