@@ -2,7 +2,8 @@
 
 A small orthographic painter's-algorithm renderer: faces are projected,
 back faces culled, the rest sorted far to near and drawn as 2-D polygons
-with Lambert shading. It needs nothing beyond matplotlib and is fast enough
+with Lambert shading and a depth cue (further back is darker, so the inside
+of an open mouth reads as such). It needs nothing beyond matplotlib and is fast enough
 for meshes of a few hundred thousand faces.
 """
 
@@ -96,6 +97,10 @@ def draw_mesh(ax, mesh: PolyMesh, points=None, face_values=None, vertex_values=N
         rgb = cmap(np.clip((vals - lo) / max(hi - lo, 1e-300), 0, 1))[:, :3]
     else:
         rgb = np.tile(base_color, (len(tri), 1))
+    # A depth cue: what lies further back (the inside of an open mouth) is darker.
+    z = P[:, :, 2].mean(axis=1)
+    zr = max(float(np.ptp(z)), 1e-300) if len(z) else 1.0
+    shade *= 0.45 + 0.55 * (z - (z.min() if len(z) else 0.0)) / zr
     rgb = rgb * shade[:, None]
     order = np.argsort(P[:, :, 2].mean(axis=1))
     pc = PolyCollection(P[order][:, :, :2], facecolors=rgb[order], edgecolors="none",
