@@ -9,3 +9,7 @@ from .skin import JawDriver, JawNode, LinearBlendSkin, Skeleton, SkinNode, SkinW
 
 __all__ = ["ProfileMover", "ProfileMoverNode", "JawDriver", "JawNode", "LinearBlendSkin", "Skeleton",
            "SkinNode", "SkinWeights", "skin", "write_usdskel"]
+
+from .contact import LipContact, LipContactNode, lip_flags  # noqa: E402
+
+__all__ += ["LipContact", "LipContactNode", "lip_flags"]

@@ -89,7 +89,7 @@ def test_cached_pose_and_one_control_recompute(face):
     assert sum(s["computes"] for s in face.graph.stats().values()) == 0
     face.pose(smile_l=0.7)
     ran = {n for n, s in face.graph.stats().items() if s["computes"]}
-    assert ran == {"poser", "mover", "out"}
+    assert ran == {"poser", "mover", "out", "contact"}
 
 
 def test_weight_and_remap_edits_do_not_refactorize(face):
@@ -222,9 +222,14 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-@pytest.mark.xfail(strict=True, reason="lips that touch at rest interpenetrate along their contact "
-                   "line when they move against each other (no lip-contact deformer yet): ICT smile 172, "
-                   "funnel 173, lip_press 140, ee 50 faces; built-in face ah 52, surprise 44, lip_press 64")
+@pytest.mark.xfail(strict=True, reason="the lip-contact node (deformers.contact) pushes lips pressed or slid "
+                   "into each other, and a lip's inner wall pushed through its skin, back out, but not skin the "
+                   "pose folds onto itself within one lip, nor the mouth corners, where the two lips are one body "
+                   "and are not tested (ICT's lips already pass through each other there at rest). Left: built-in "
+                   "face ah 32 (folds of the lower lip's inner wall), surprise 6, jaw_left/right 13, lip_press 25; "
+                   "ICT smile 80, ee 50, lip_press 37, jaw_left/right 19, funnel 14, sneer 13, oo 8, ah/snarl/"
+                   "surprise 2 faces (without the node: built-in ah 47, surprise 48, lip_press 64; ICT smile 168, "
+                   "lip_press 177, funnel 186)")
 @pytest.mark.parametrize("which", ["face", "ict_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces

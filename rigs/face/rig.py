@@ -2,7 +2,7 @@
 
 ::
 
-    NetMaps ──► Remap (jaw, lip reach, sides, upper) ──► MouthPoser ──► ProfileMover ──► FaceOutput
+    NetMaps ──► Remap (jaw, lip reach, sides, upper) ──► MouthPoser ──► ProfileMover ──► FaceOutput ──► LipContact
        │                                 JawNode ──────────┘   (skinned curvenet)           ▲
        └──► Parametrize (maps on the mesh) ──► Remap (gate) ───────────────────────────────┘
 
@@ -11,7 +11,9 @@ whose transform skins the curvenet's control points; lip and corner controls
 add offsets weighted by remapped curvenet maps; the Profile Mover carries the
 posed net to the surface; a remapped ``radial`` map gates the result so
 nothing beyond the anchor loop moves, and mesh parts no curve reaches
-(teeth, gums) follow the jaw rigidly or stay still.
+(teeth, gums) follow the jaw rigidly or stay still. Last, a
+:class:`deformers.contact.LipContact` pushes lip skin the pose drove through
+the other lip (or a lip's inner wall through its outer skin) back out.
 """
 
 from __future__ import annotations
@@ -20,11 +22,12 @@ from typing import Mapping
 
 import numpy as np
 
+from deformers.contact import LipContact, LipContactNode, lip_flags
 from deformers.profile_mover import ProfileMover, ProfileMoverNode
 from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
-from facerig.errors import FormatError
+from facerig.errors import FormatError, RigError
 from facerig.graph import Graph, Node, Port, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
@@ -75,6 +78,12 @@ NET_REMAPS = {
     "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
 GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
+#: Lip contact settings, in mouth half widths: how far from the seam lip faces
+#: are tested against the other lip, and a lip's inner wall against its outer
+#: skin (the wall reaches far behind the seam); the deepest penetration
+#: resolved; the gap left; how near the other side a point must be at rest to
+#: be tested.
+CONTACT = {"reach": 0.5, "wall_reach": 2.0, "depth": 0.25, "margin": 0.01, "proximity": 0.5}
 
 
 def _context(context) -> Mapping:
@@ -395,7 +404,8 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
         The refit template, with the four maps.
     frame : MouthFrame
     metadata : dict
-        Kept with the rig (landmark vertices, removed faces, …).
+        Kept with the rig (landmark vertices, removed faces, …); needs the lip
+        seam, ``seam_upper`` and ``seam_lower`` (point indices).
     kappa, density
         As for :class:`facerig.Binding`.
 
@@ -403,6 +413,9 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     -------
     FaceRig
     """
+    missing = [k for k in ("seam_upper", "seam_lower") if k not in metadata]
+    if missing:
+        raise RigError(f"assemble: metadata lacks the lip seam ({', '.join(missing)})")
     binding = Binding(mesh, net, kappa=kappa, density=density)
     mover = ProfileMover(mesh, net, binding=binding)
     driver = _jaw_driver(frame)
@@ -436,9 +449,18 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.connect("mover.points", "out.deformed")
     g.connect("gate.y", "out.gate")
     g.connect("jaw.transforms", "out.transforms")
+    # The lips touch at rest, so poses that move them against each other would
+    # push one through the other: the contact node pushes them back out. Which
+    # faces are upper or lower lip comes from the v map at bind time.
+    a = frame.half_width
+    flags = lip_flags(mesh, metadata["seam_upper"], metadata["seam_lower"], g.get("parametrize.v"),
+                      CONTACT["reach"] * a, CONTACT["wall_reach"] * a)
+    g.add(LipContactNode(LipContact(mesh, flags, CONTACT["depth"] * a, CONTACT["margin"] * a,
+                                    CONTACT["proximity"] * a)), "contact")
+    g.connect("out.points", "contact.posed")
     control_inputs = {"jaw_open": ["jaw.open"], "jaw_side": ["jaw.side"], "jaw_forward": ["jaw.forward"],
                       **{c: [f"poser.{c}"] for c in LIP_CONTROLS}}
-    return FaceRig(g, CONTROLS, control_inputs, "out.points", np.asarray(mesh.points), EXPRESSIONS,
+    return FaceRig(g, CONTROLS, control_inputs, "contact.points", np.asarray(mesh.points), EXPRESSIONS,
                    metadata, mesh=mesh, curvenet=net, binding=binding, frame=frame)
 
 
