@@ -169,16 +169,17 @@ def test_lip_flags_bad_seams():
         lip_flags(m, [0, 1, 2], [0, 8, 2], side[:-1], 1.0, 1.0)
 
 
-def test_face_rig_contact_separates_pressed_lips():
-    # On the built-in face, lip_press drives the lips into each other; the
-    # contact node (the rig's output) removes most of it.
+def test_face_rig_contact_separates_lips_driven_into_each_other():
+    # On the built-in face, "surprise" (jaw open, funnel) drives lip skin into
+    # lip skin (48 faces cross); the contact node (the rig's output)
+    # removes most of it.
     from rigs import default_face, default_landmarks
     from rigs.face import build
     mesh = default_face(3000)
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
     skin = m.components[m.face_indices[m.face_offsets[:-1]]] == m.components[rig.metadata["seam_upper"][0]]
-    out = rig.pose(lip_press=1.0)
+    out = rig.pose_expression("surprise")
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, out, faces=skin).sum()
     assert before > 20 and after < 0.5 * before

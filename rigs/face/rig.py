@@ -150,6 +150,7 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     reach = w["lip_reach"] * w["surface"]
     L, R = w["side_l"] * reach, w["side_r"] * reach
     U, D = w["upper"] * reach, (1 - w["upper"]) * reach
+    press = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
     return {
         "mouth_side": vec(reach, 0.35 * ex),
@@ -166,7 +167,10 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         "upper_lip_raise_r": vec(U * w["side_r"], [0.0, 0.35, 0.05]),
         "lower_lip_depress_l": vec(D * w["side_l"], [0.0, -0.35, 0.03]),
         "lower_lip_depress_r": vec(D * w["side_r"], [0.0, -0.35, 0.03]),
-        "lip_press": vec(D - U, 0.08 * ey) - vec(reach, 0.08 * ez),
+        # Pressed lips thin toward their contact line, which stays put (the lips
+        # touch at rest: moving the seam would drive one through the other),
+        # and go back a little; the bump is 0 on the seam and at the extent.
+        "lip_press": vec((D - U) * press, 0.12 * ey) - vec(reach, 0.08 * ez),
         "lips_part": vec(U - D, 0.12 * ey),
     }
 
