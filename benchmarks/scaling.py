@@ -41,11 +41,11 @@ def bind_breakdown(acc: dict):
 
     Wraps the names ``facerig.binding`` calls (``rasterize``,
     ``SurfaceLocator`` — its tree build and its queries apart —
-    ``polygon_laplacian``, ``SparseCholesky``) with timers that add their
+    ``face_blocks`` and ``assemble_laplacian``, ``SparseCholesky``) with timers that add their
     seconds to ``acc[piece]``; the library is untouched outside the ``with``
     block.
     """
-    names = {"rasterize": "rasterize", "polygon_laplacian": "Laplacian",
+    names = {"rasterize": "rasterize", "face_blocks": "Laplacian", "assemble_laplacian": "Laplacian",
              "SparseCholesky": "factorize"}
     saved = {n: getattr(binding_module, n) for n in (*names, "SurfaceLocator")}
 

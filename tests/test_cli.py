@@ -61,3 +61,18 @@ def test_errors_are_one_line_without_traceback(demo, tmp_path):
     r = run("build", str(tmp_path / "missing.obj"), "--landmarks", "x.json", "--out", "r.json")
     assert r.returncode == 1 and "missing.obj" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.obj").exists()
+
+
+def test_build_without_contact(tmp_path):
+    import json
+    from facerig.io import write_mesh
+    from rigs import default_face, default_landmarks
+    from rigs.face import load
+    mesh = default_face(2000)
+    write_mesh(tmp_path / "face.obj", mesh)
+    (tmp_path / "lm.json").write_text(json.dumps({"landmarks": default_landmarks(mesh)}))
+    r = run("build", str(tmp_path / "face.obj"), "--landmarks", str(tmp_path / "lm.json"),
+            "--out", str(tmp_path / "bare.rig.json"), "--no-contact")
+    assert r.returncode == 0, r.stderr
+    rig = load(tmp_path / "bare.rig.json")
+    assert "contact" not in rig.graph.nodes and rig.output == "out.points"

@@ -267,3 +267,15 @@ def test_load_factorizes_once(face, tmp_path):
     back = load(path)
     assert SparseCholesky.factorizations == before + 1
     assert back.graph.nodes["mover"].mover.binding is back.binding
+
+
+def test_rig_without_contact_ends_at_the_gated_mover(face):
+    mesh = default_face(3000)
+    bare = build(mesh, default_landmarks(mesh), contact=False)
+    assert "contact" not in bare.graph.nodes and bare.output == "out.points"
+    assert abs(bare.pose() - bare.mesh.points).max() <= 1e-9 * bare.mesh.bounding_box_diagonal()
+    # The same graph up to the contact node: equal where contact does nothing,
+    # different where it pushes lips apart.
+    assert np.array_equal(bare.pose_expression("smile"), face.pose_expression("smile"))
+    assert not np.array_equal(bare.pose_expression("surprise"), face.pose_expression("surprise"))
+    assert "contact" not in bare.transfer(bare.mesh.points + 1.0).graph.nodes

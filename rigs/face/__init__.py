@@ -33,7 +33,8 @@ def read_landmarks(path) -> dict:
     return lm
 
 
-def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0) -> FaceRig:
+def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
+          contact: bool = True) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
 
     Parameters
@@ -44,6 +45,11 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         The landmarks (see DESIGN.md), or a landmarks JSON file.
     kappa, density
         Parametrization settings.
+    contact : bool
+        End the graph with the lip-contact node (:mod:`deformers.contact`),
+        which pushes lips a pose drives into each other back out. It costs
+        about as much as the Profile Mover on the ICT head: leave it out for
+        the fastest interactive posing.
 
     Returns
     -------
@@ -82,7 +88,7 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     lv = landmark_vertices(opened, lm, names=LANDMARKS)
     meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),
             "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist()}
-    return assemble(opened, net, frame, meta, kappa=kappa, density=density)
+    return assemble(opened, net, frame, meta, kappa=kappa, density=density, contact=contact)
 
 
 __all__ = ["build", "load", "read_landmarks", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",

@@ -363,7 +363,8 @@ class FaceRig(Rig):
         lm = {k: mesh.points[v].tolist() for k, v in self.metadata["landmark_vertices"].items()}
         from .template import mouth_frame
         rig = assemble(mesh, net, mouth_frame(lm), dict(self.metadata),
-                       kappa=self.binding.kappa, density=self.binding.density)
+                       kappa=self.binding.kappa, density=self.binding.density,
+                       contact="contact" in self.graph.nodes)
         for name in (*NET_REMAPS, "gate"):
             rig.set_remap(name, self.remap(name))
         return rig
@@ -398,7 +399,7 @@ class FaceRig(Rig):
 
 
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
-             kappa: float | None = None, density: float = 5.0) -> FaceRig:
+             kappa: float | None = None, density: float = 5.0, contact: bool = True) -> FaceRig:
     """Wire the face rig's graph for a refit curvenet on a mesh.
 
     Parameters
@@ -412,6 +413,9 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
         seam, ``seam_upper`` and ``seam_lower`` (point indices).
     kappa, density
         As for :class:`facerig.Binding`.
+    contact : bool
+        End with the lip-contact node (output ``contact.points``) or without
+        it (output ``out.points``).
 
     Returns
     -------
@@ -453,18 +457,21 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.connect("mover.points", "out.deformed")
     g.connect("gate.y", "out.gate")
     g.connect("jaw.transforms", "out.transforms")
-    # The lips touch at rest, so poses that move them against each other would
-    # push one through the other: the contact node pushes them back out. Which
-    # faces are upper or lower lip comes from the v map at bind time.
-    a = frame.half_width
-    flags = lip_flags(mesh, metadata["seam_upper"], metadata["seam_lower"], g.get("parametrize.v"),
-                      CONTACT["reach"] * a, CONTACT["wall_reach"] * a)
-    g.add(LipContactNode(LipContact(mesh, flags, CONTACT["depth"] * a, CONTACT["margin"] * a,
-                                    CONTACT["proximity"] * a)), "contact")
-    g.connect("out.points", "contact.posed")
+    output = "out.points"
+    if contact:
+        # The lips touch at rest, so poses that move them against each other
+        # would push one through the other: the contact node pushes them back
+        # out. Which faces are upper or lower lip comes from the v map.
+        a = frame.half_width
+        flags = lip_flags(mesh, metadata["seam_upper"], metadata["seam_lower"], g.get("parametrize.v"),
+                          CONTACT["reach"] * a, CONTACT["wall_reach"] * a)
+        g.add(LipContactNode(LipContact(mesh, flags, CONTACT["depth"] * a, CONTACT["margin"] * a,
+                                        CONTACT["proximity"] * a)), "contact")
+        g.connect("out.points", "contact.posed")
+        output = "contact.points"
     control_inputs = {"jaw_open": ["jaw.open"], "jaw_side": ["jaw.side"], "jaw_forward": ["jaw.forward"],
                       **{c: [f"poser.{c}"] for c in LIP_CONTROLS}}
-    return FaceRig(g, CONTROLS, control_inputs, "contact.points", np.asarray(mesh.points), EXPRESSIONS,
+    return FaceRig(g, CONTROLS, control_inputs, output, np.asarray(mesh.points), EXPRESSIONS,
                    metadata, mesh=mesh, curvenet=net, binding=binding, frame=frame)
 
 
