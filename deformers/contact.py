@@ -64,7 +64,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from facerig.errors import FormatError, MeshError, RigError
 from facerig.graph import Node, Port, register_node
-from facerig.mesh import PolyMesh
+from facerig.mesh import PolyMesh, cross_rows
 
 #: Face flags: upper lip, lower lip, inner wall (behind the seam), tested lip
 #: against lip, tested inner wall against outer skin (within the same lip).
@@ -76,7 +76,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def _tri_normals(P: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    return _unit(np.cross(P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]]))
+    return _unit(cross_rows(P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]]))
 
 
 class _Pair:
@@ -243,7 +243,7 @@ class LipContact:
 
     def _normals(self, P):
         t = self._ntri
-        return _unit(self._S @ np.cross(P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]))
+        return _unit(self._S @ cross_rows(P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]))
 
     @staticmethod
     def _tree(P, tri):

@@ -86,7 +86,7 @@ from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError, FormatError
 from facerig.graph import Node, Port, register_node
-from facerig.mesh import PolyMesh
+from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
@@ -111,13 +111,6 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.sqrt(np.einsum("...d,...d->...", v, v))
     with np.errstate(invalid="ignore", divide="ignore"):
         return v / n[..., None], n
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (K, 3) arrays (faster than ``np.cross`` here)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -166,7 +159,7 @@ def _apply_min_rotation3(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndar
 
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K, 3, 3) smallest rotations taking unit vectors ``a`` to unit vectors ``b``."""
-    v = _cross(a, b)
+    v = cross_rows(a, b)
     c = np.einsum("kd,kd->k", a, b)
     flip = c < -1.0 + 1e-12
     # I + [v]× + [v]×²/(1+c) = c I + [v]× + v vᵀ/(1+c), since [v]×² = v vᵀ − |v|² I.
@@ -177,7 +170,7 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         # Opposite vectors: a half turn about any axis perpendicular to a.
         af = a[flip]
         e = np.eye(3)[np.argmin(np.abs(af), axis=1)]
-        ax, _ = _unit(_cross(af, e))
+        ax, _ = _unit(cross_rows(af, e))
         R[flip] = 2.0 * ax[:, :, None] * ax[:, None, :] - np.eye(3)
     return R
 
@@ -446,7 +439,7 @@ class _NetFrames:
         cross-product norm, branch normal and the paper's width, for control points ``C``."""
         bt, bl = _unit(self.Br @ C)
         nxt = self.next
-        m, cn = _unit(_cross(bt, bt[nxt]))
+        m, cn = _unit(cross_rows(bt, bt[nxt]))
         left, right = self.side[:, 0], self.side[:, 1]
         u = m[left] + m[right]
         u -= np.einsum("bd,bd->b", u, bt)[:, None] * bt
@@ -460,7 +453,7 @@ class _NetFrames:
         vectors and its normal) inverted, for the affine cross direction."""
         bt, bl, m, _, bn, bw = self._branches(X)
         self.rest_bl, self.rest_bw = bl, bw
-        self.rest_cross = _cross(bn, bt)
+        self.rest_cross = cross_rows(bn, bt)
         v = bt * bl[:, None]
         corner = np.stack([v, v[self.next], m], axis=-1)
         valid = ~flat
@@ -507,7 +500,7 @@ class _NetFrames:
             scale = np.sqrt(bl * bl[nxt] / (self.rest_bl * self.rest_bl[nxt]))
             img = self.cross_from_v @ (bt * bl[:, None]) + self.cross_from_m @ (m * scale[:, None])
             coords = np.stack([np.einsum("bd,bd->b", img, bt),
-                               np.einsum("bd,bd->b", img, _cross(bn, bt)),
+                               np.einsum("bd,bd->b", img, cross_rows(bn, bt)),
                                np.einsum("bd,bd->b", img, bn)], axis=1)
         else:
             coords = np.zeros((self.nb, 3))

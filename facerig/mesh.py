@@ -18,6 +18,27 @@ from scipy.sparse.csgraph import connected_components
 from .errors import MeshError
 
 
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (K, 3) arrays, several times faster than ``np.cross``.
+
+    Parameters
+    ----------
+    a, b : (K, 3) arrays
+
+    Returns
+    -------
+    (K, 3) array
+
+    Examples
+    --------
+    >>> cross_rows(np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])).tolist()
+    [[0.0, 0.0, 1.0]]
+    """
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
 class PolyMesh:
     """An immutable polygon mesh.
 
