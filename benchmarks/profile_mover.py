@@ -514,6 +514,45 @@ def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
 # timing
 
 
+def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str, float]:
+    """Median ms of each step of ``deform``, timed in place in the order a frame runs them.
+
+    Re-traces ``ProfileMover._solve`` step by step (private attributes: this
+    is a measurement of its internals); the bare solves run between rounds,
+    as in :func:`timing_row`, so caches are alike.
+    """
+    b = mover.binding
+    to_rhs, to_samples = mover._frame_ops
+    n = b.mesh.n_points
+    rhs9, rhs3 = np.zeros((n, 9)), np.zeros((n, 3))
+    steps = ("frames and F", "κBᵀP F", "solve (N, 9)", "face means", "face products",
+             "sample terms", "solve (N, 3)", "rest added")
+    rows = []
+    for _ in range(3 * repeat):
+        b.factor.solve(rhs9)
+        b.factor.solve(rhs3)
+        t = [time.perf_counter()]
+        Gt = mover._gradient_offsets(C)
+        t.append(time.perf_counter())
+        r = to_rhs @ Gt
+        t.append(time.perf_counter())
+        g = b.factor.solve(r)
+        t.append(time.perf_counter())
+        fm = mover._face_mean @ g
+        t.append(time.perf_counter())
+        rhs = mover._face_rhs @ fm.reshape(-1, 3)
+        t.append(time.perf_counter())
+        rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
+        rhs -= mover._kBt_rest
+        t.append(time.perf_counter())
+        x = b.factor.solve(rhs)
+        t.append(time.perf_counter())
+        x += mover.rest_points
+        t.append(time.perf_counter())
+        rows.append(np.diff(t))
+    return dict(zip(steps, 1e3 * np.median(rows, axis=0)))
+
+
 def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None) -> dict:
     t0 = time.perf_counter()
     binding = Binding(mesh, net)
@@ -549,7 +588,7 @@ def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None
     ts, tp, td = (float(np.median(v)) for v in (t_solve, t_pair, t_deform))
     return {"label": label, "points": mesh.n_points, "samples": binding.raster.n_samples,
             "frames": mover._frames.M, "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts,
-            "solve9_3": tp, "deform": td, "ratio": td / tp}
+            "solve9_3": tp, "deform": td, "ratio": td / tp, "steps": frame_breakdown(mover, C, repeat)}
 
 
 def fidelity_section(mesh: PolyMesh, net: Curvenet, landmarks: dict) -> list[str]:
@@ -625,8 +664,15 @@ def main(argv=None) -> int:
             lines = old.rstrip("\n").split("\n") + [""]
         else:
             lines += fidelity_section(mesh, net, landmarks)
-        ict_pose = net.points_on(read_mesh(ICT / "mouthSmile_L.obj").points)
-        timing.append(timing_row("ICT head (mouthSmile_L pose)", mesh, net, repeat, ict_pose))
+        smile = read_mesh(ICT / "mouthSmile_L.obj").points
+        timing.append(timing_row("ICT head, this net (mouthSmile_L pose)", mesh, net, repeat,
+                                 net.points_on(smile)))
+        # The face rig's own net on the same head (mouth opened along its seam).
+        from rigs.face import build
+        rig = build(mesh, ICT / "landmarks.json", contact=False)
+        rig_net = rig.curvenet
+        timing.append(timing_row("ICT head, face rig net (mouthSmile_L pose)", rig.mesh, rig_net, repeat,
+                                 rig_net.points_on(smile)))
 
     try:
         from rigs.default_face import default_face
@@ -654,6 +700,18 @@ def main(argv=None) -> int:
         lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['frames']} | {r['bind']:.3f} | "
                      f"{r['factor']:.3f} | {r['pre']:.3f} | {1e3 * r['solve12']:.2f} | {1e3 * r['solve9_3']:.2f} | "
                      f"{1e3 * r['deform']:.2f} | {r['ratio']:.2f} |")
+    steps = list(timing[0]["steps"]) if timing else []
+    lines += ["", "Where a frame's time goes (ms, medians; each step timed in place in the order "
+              "`deform` runs them, bare solves between rounds as above): frames and F = the frames "
+              "from the net and F − I per frame; κBᵀP F = the interpolation's right-hand side; face "
+              "means and face products = the position right-hand side `Σ_f L_f X̆_f F_fᵀ`; sample "
+              "terms = the posed samples and carried offsets.", "",
+              "| mesh | " + " | ".join(steps) + " | all but the solves |",
+              "|---|" + "---:|" * (len(steps) + 1)]
+    for r in timing:
+        st = r["steps"]
+        rest = sum(v for k, v in st.items() if not k.startswith("solve"))
+        lines.append(f"| {r['label']} | " + " | ".join(f"{st[k]:.2f}" for k in steps) + f" | {rest:.2f} |")
     text = "\n".join(lines) + "\n"
     (RESULTS / "profile_mover.md").write_text(text)
     print(text)
