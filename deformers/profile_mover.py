@@ -89,6 +89,8 @@ from facerig.graph import Node, Port, register_node
 from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
 
+from .frame_kernels import branch_frames, frame_gradients, net_frames
+
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
 #: maps it by each intersection corner's affine map (its two branch vectors
@@ -120,41 +122,9 @@ def _skew(v: np.ndarray) -> np.ndarray:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
-def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise dot products of (3, K) arrays."""
-    return np.einsum("ij,ij->j", a, b)
-
-
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Column-wise cross products of (3, K) arrays."""
     return np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
-
-
-def _unit3(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit columns and norms of a (3, K) array (zero columns give NaN)."""
-    n = np.sqrt(_dot3(v, v))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return v / n, n
-
-
-def _perpendicular3(t: np.ndarray) -> np.ndarray:
-    """(3, K) unit vectors perpendicular to the unit columns of ``t`` (crossed
-    with their least-aligned axis)."""
-    e = np.zeros_like(t)
-    e[np.argmin(np.abs(t), axis=0), np.arange(t.shape[1])] = 1.0
-    return _unit3(_cross3(e, t))[0]
-
-
-def _apply_min_rotation3(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Columns ``v`` turned by the smallest rotations taking unit ``a`` to unit ``b`` (all (3, K))."""
-    w = _cross3(a, b)
-    c = _dot3(a, b)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = c * v + _cross3(w, v) + w * (_dot3(w, v) / (1.0 + c))
-    if len(c) and c.min() < -1.0 + 1e-12:
-        flip = c < -1.0 + 1e-12
-        out[:, flip] = np.einsum("kij,kj->ki", _min_rotation(a[:, flip].T, b[:, flip].T), v[:, flip].T).T
-    return out
 
 
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -334,24 +304,16 @@ class _NetFrames:
                                     shape=(len(self.framed), len(order)))
         self.span_start = np.asarray(span_start_br, dtype=np.int64)
         self.span_end = np.asarray(span_end_br, dtype=np.int64)
-        self.has_end = np.flatnonzero(self.span_end >= 0)
         K = len(order)
         first = np.ones(K, dtype=bool)
         first[1:] = span[1:] != span[:-1]
         self.first = first
-        # The tangent each transport step starts from: the previous sample's,
-        # or the span's start branch (backward branches point against the curve).
-        start_sign = np.where(np.asarray(br_dir)[self.span_start] > 0, 1.0, -1.0) if K else np.zeros(0)
-        self.prev_src = np.where(first, 0, np.concatenate([[0], order[:-1]]))
-        self.first_pos = np.flatnonzero(first)
-        self.first_sign = start_sign[span[self.first_pos]] if K else np.zeros(0)
-        self.span_sign = start_sign
-        last_pos = np.concatenate([self.first_pos[1:] - 1, [K - 1]]) if K else np.zeros(0, dtype=np.int64)
-        self.last_pos = last_pos[self.has_end]
-        # Transport angles accumulate by a segmented cumulative sum: each
-        # span's sum restarts at its first position.
-        self.seg_begin = (np.maximum.accumulate(np.where(first, np.arange(K), 0)) if K
-                          else np.zeros(0, dtype=np.int64))
+        # Each span's transport starts from its start branch (backward branches
+        # point against the curve: sign −1) and ends at its last position.
+        self.span_sign = (np.where(np.asarray(br_dir)[self.span_start] > 0, 1.0, -1.0) if K
+                          else np.zeros(0))
+        first_pos = np.flatnonzero(first)
+        self.span_last = np.concatenate([first_pos[1:] - 1, [K - 1]]) if K else np.zeros(0, dtype=np.int64)
         # The cross image of each span runs linearly from its start branch's to
         # its end branch's: (1 − f) and f, gathered onto the samples.
         spans = len(self.span_start)
@@ -359,7 +321,12 @@ class _NetFrames:
                                                         shape=(K, spans))).tocsr()
         self.cross_end = (self.gather @ sp.csr_matrix((self.frac, (np.arange(K), span)),
                                                       shape=(K, spans))).tocsr()
-        self.rest_ref = None
+        # Reference perpendiculars come from the rest normals; for the rest
+        # frames themselves (zeros here) the kernel falls back to an axis.
+        self.rest_ref = np.zeros((3, K))
+        self.left, self.right = np.ascontiguousarray(self.side[:, 0]), np.ascontiguousarray(self.side[:, 1])
+        self.rest_bl = self.rest_bw = np.zeros(nb)
+        self.cross_from_v = self.cross_from_m = sp.csr_matrix((nb, nb))
         if nb:
             self._set_rest(X, flat)
         rest_n = self.evaluate(X)[2]
@@ -437,16 +404,7 @@ class _NetFrames:
     def _branches(self, C: np.ndarray):
         """Per-branch tangent, length, corner normal (corner ``(i, next[i])``), corner
         cross-product norm, branch normal and the paper's width, for control points ``C``."""
-        bt, bl = _unit(self.Br @ C)
-        nxt = self.next
-        m, cn = _unit(cross_rows(bt, bt[nxt]))
-        left, right = self.side[:, 0], self.side[:, 1]
-        u = m[left] + m[right]
-        u -= np.einsum("bd,bd->b", u, bt)[:, None] * bt
-        bn, _ = _unit(u)
-        # w± = l_i + |c|(l_± − l_i), l_± the far branch of the corner on each side.
-        bw = bl + 0.5 * (cn[right] * (bl[nxt[right]] - bl) + cn[left] * (bl[left] - bl))
-        return bt, bl, m, cn, bn, bw
+        return branch_frames(np.ascontiguousarray(self.Br @ C), self.next, self.left, self.right)
 
     def _set_rest(self, X: np.ndarray, flat: np.ndarray) -> None:
         """Rest branch data: widths, and each corner's rest frame (its two branch
@@ -475,9 +433,15 @@ class _NetFrames:
     def evaluate(self, C: np.ndarray):
         """Per-sample tangent, length, normal and cross-direction image for control points ``C``.
 
-        Per-sample vectors are laid out as (3, M) rows x, y, z: this is the
-        hot loop of a frame, and whole-row arithmetic is several times faster
-        than row-wise operations on (M, 3).
+        The branch frames, the transport along every span and the torsion
+        correction run in one compiled kernel (:func:`deformers.frame_kernels.net_frames`)
+        over the index arrays fixed at bind time. Parallel transport is done
+        without composing rotations: every transported normal is measured
+        against a reference perpendicular r_k (any will do; angles are taken
+        mod 2π: here the rest normal made perpendicular to the posed tangent).
+        A step's minimal rotation R_k maps r_{k-1} to r_k turned by Δψ_k about
+        t_k, and since R_k commutes with turning about the tangent, the
+        transported normal is r_k turned by the running sum of Δψ along the span.
 
         Returns
         -------
@@ -488,77 +452,17 @@ class _NetFrames:
         cross : (3, F) image of the rest cross direction ``n̆ × t̆`` in the posed
             frame ``(t, n × t, n)`` at the framed samples; ``(0, 1, 0)`` at rest
         """
-        t, length = _unit3(np.ascontiguousarray((self.T_op @ C).T))
-        if self.nb == 0:
-            return t, length, np.zeros((3, 0)), np.zeros((3, 0))
-        bt, bl, m, cn, bn, bw = self._branches(C)
-        if self.cross == "affine":
-            # Each corner's two branch vectors and its normal map affinely from
-            # rest; that map, applied to the branch's rest cross direction,
-            # keeps the shear that orthogonal frames with widths lose.
-            nxt = self.next
-            scale = np.sqrt(bl * bl[nxt] / (self.rest_bl * self.rest_bl[nxt]))
-            img = self.cross_from_v @ (bt * bl[:, None]) + self.cross_from_m @ (m * scale[:, None])
-            coords = np.stack([np.einsum("bd,bd->b", img, bt),
-                               np.einsum("bd,bd->b", img, cross_rows(bn, bt)),
-                               np.einsum("bd,bd->b", img, bn)], axis=1)
-        else:
-            coords = np.zeros((self.nb, 3))
-            coords[:, 1] = bw / self.rest_bw
+        d = np.ascontiguousarray((self.T_op @ C).T)
+        bv = np.ascontiguousarray(self.Br @ C) if self.nb else np.zeros((0, 3))
+        return net_frames(d, bv, self.next, self.left, self.right, self.rest_bl, self.rest_bw,
+                          self.cross == "affine", *self._csr(self.cross_from_v), *self._csr(self.cross_from_m),
+                          self.order, self.first, self.span, self.span_start, self.span_end, self.span_sign,
+                          self.frac, self.span_last, self.rest_ref, *self._csr(self.gather), self.framed,
+                          *self._csr(self.cross_start), *self._csr(self.cross_end))
 
-        # Parallel transport without composing rotations: measure every
-        # transported normal against a reference perpendicular r_k (any will
-        # do; angles are taken mod 2π). A step's minimal rotation R_k maps
-        # r_{k-1} to r_k turned by Δψ_k about t_k, and since R_k commutes with
-        # turning about the tangent, the transported normal is r_k turned by
-        # the running sum of Δψ along the span.
-        # np.take: several times faster than [:, idx] on (3, K) arrays.
-        tk = np.take(t, self.order, axis=1)
-        ref = self._reference(tk)
-        side = _cross3(tk, ref)
-        prev_t = np.take(t, self.prev_src, axis=1)
-        prev_t[:, self.first_pos] = self.first_sign * bt[self.span_start].T
-        prev_v = np.empty_like(ref)
-        prev_v[:, 1:] = ref[:, :-1]
-        prev_v[:, self.first_pos] = bn[self.span_start].T
-        carried = _apply_min_rotation3(prev_t, tk, prev_v)
-        dpsi = np.arctan2(_dot3(carried, side), _dot3(carried, ref))
-        total = np.cumsum(dpsi)
-        psi = total - (total - dpsi)[self.seg_begin]
-        theta = np.zeros(len(self.span_start))
-        if len(self.has_end):
-            last = self.last_pos
-            u_last = np.cos(psi[last]) * np.take(ref, last, axis=1) + np.sin(psi[last]) * np.take(side, last, axis=1)
-            te = -bt[self.span_end[self.has_end]].T
-            ue = _apply_min_rotation3(np.take(tk, last, axis=1), te, u_last)
-            nb = bn[self.span_end[self.has_end]].T
-            theta[self.has_end] = np.arctan2(_dot3(ue, _cross3(nb, te)), _dot3(ue, nb))
-        phi = psi + theta[self.span] * self.frac
-        nk = np.cos(phi) * ref + np.sin(phi) * side
-        # Cross coordinates in the curve's direction: a backward branch's
-        # frame has t and n × t reversed, which flips the normal component.
-        ca = coords[self.span_start]
-        ca[:, 2] *= self.span_sign
-        cb = np.where((self.span_end >= 0)[:, None], coords[self.span_end] * [1.0, 1.0, -1.0], ca)
-        n = (self.gather @ nk.T).T
-        tf = np.take(t, self.framed, axis=1)
-        n -= _dot3(n, tf) * tf
-        # The cross image interpolates linearly along each span: one sparse map.
-        cross = (self.cross_start @ ca + self.cross_end @ cb).T
-        return t, length, _unit3(n)[0], cross
-
-    def _reference(self, tk: np.ndarray) -> np.ndarray:
-        """(3, K) unit perpendiculars to tangents ``tk``: the rest normals made
-        perpendicular, or, where a tangent has turned nearly onto its rest
-        normal, the cross product with its least-aligned axis."""
-        if self.rest_ref is None:
-            return _perpendicular3(tk)
-        r = self.rest_ref - _dot3(self.rest_ref, tk) * tk
-        r, norm = _unit3(r)
-        if len(norm) and norm.min() < 0.25:
-            weak = norm < 0.25
-            r[:, weak] = _perpendicular3(tk[:, weak])
-        return r
+    @staticmethod
+    def _csr(A: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return A.indptr, A.indices, A.data
 
 
 # ---------------------------------------------------------------------------
@@ -731,25 +635,8 @@ class ProfileMover:
         (exactly 0-ish at rest: same operations, same bits)."""
         fr = self._frames
         t, length, n, cross = fr.evaluate(C)
-        stretch = length / self._rest_l
-        k = fr.framed
-        tk, sk = np.take(t, k, axis=1), stretch[k]
-        side = cross[0] * tk + cross[1] * _cross3(n, tk) + cross[2] * n
-        # Normal scale √(l w): the area ratio's square root (w is the cross
-        # image's part perpendicular to t).
-        up = np.sqrt(np.abs(sk * cross[1])) * n
-        # F = [s t, side, up] · [t̆, n̆ × t̆, n̆]ᵀ (the rest frame is orthonormal),
-        # laid out (frame, b, a) so that rows read F_ab at column 3b + a.
-        Gk = np.einsum("jak,jbk->kba", np.stack([sk * tk, side, up]), self._rest_frame).reshape(-1, 9)
-        if len(fr.iso):
-            i = fr.iso
-            Gt = np.empty((fr.M, 9))
-            Gt[k] = Gk
-            R = stretch[i, None, None] * _min_rotation(self._rest_t[:, i].T, t[:, i].T)
-            Gt[i] = R.transpose(0, 2, 1).reshape(-1, 9)
-        else:
-            Gt = Gk
-        Gt[:, [0, 4, 8]] -= 1.0
+        Gt = frame_gradients(t, length, n, cross, fr.framed, fr.iso, self._rest_t, self._rest_l,
+                             self._rest_frame)
         if not np.isfinite(Gt).all():
             bad = np.flatnonzero(~np.isfinite(Gt).all(axis=1))[0]
             c = self.curvenet.curves[int(fr.curve[bad])].name

@@ -276,3 +276,80 @@ def test_ict_rest_and_similarity(ict):
     assert held.any() and len(mover.unreached) > 10              # eyes, teeth, gums...
     assert np.abs(out[~held] - (mesh.points @ A.T + t)[~held]).max() <= 1e-6 * d
     assert np.array_equal(out[held], mesh.points[held])
+
+
+# -- the compiled frame kernel against a NumPy reference -----------------------
+
+
+def _unit_cols(v):
+    n = np.sqrt((v * v).sum(axis=0))
+    return v / n, n
+
+
+def _cross_cols(a, b):
+    return np.cross(a.T, b.T).T
+
+
+def _turn_cols(a, b, v):
+    """Columns v turned by the smallest rotations a → b (no opposite vectors here)."""
+    w = _cross_cols(a, b)
+    c = (a * b).sum(axis=0)
+    return c * v + _cross_cols(w, v) + w * ((w * v).sum(axis=0) / (1 + c))
+
+
+def reference_frames(fr, C):
+    """_NetFrames.evaluate written as whole-array NumPy (the formulation it replaced)."""
+    t, length = _unit_cols((fr.T_op @ C).T)
+    bv = fr.Br @ C
+    bl = np.linalg.norm(bv, axis=1)
+    bt = bv / bl[:, None]
+    c = np.cross(bt, bt[fr.next])
+    cn = np.linalg.norm(c, axis=1)
+    m = c / cn[:, None]
+    u = m[fr.left] + m[fr.right]
+    u -= (u * bt).sum(axis=1)[:, None] * bt
+    bn = u / np.linalg.norm(u, axis=1)[:, None]
+    if fr.cross == "affine":
+        scale = np.sqrt(bl * bl[fr.next] / (fr.rest_bl * fr.rest_bl[fr.next]))
+        img = fr.cross_from_v @ (bt * bl[:, None]) + fr.cross_from_m @ (m * scale[:, None])
+        coords = np.stack([(img * bt).sum(1), (img * np.cross(bn, bt)).sum(1), (img * bn).sum(1)], 1)
+    else:
+        bw = bl + 0.5 * (cn[fr.right] * (bl[fr.next[fr.right]] - bl) + cn[fr.left] * (bl[fr.left] - bl))
+        coords = np.zeros((fr.nb, 3))
+        coords[:, 1] = bw / fr.rest_bw
+    tk = t[:, fr.order]
+    ref, _ = _unit_cols(fr.rest_ref - (fr.rest_ref * tk).sum(axis=0) * tk)
+    side = _cross_cols(tk, ref)
+    first = np.flatnonzero(fr.first)
+    prev_t = np.roll(tk, 1, axis=1)
+    prev_t[:, first] = fr.span_sign * bt[fr.span_start].T
+    prev_v = np.roll(ref, 1, axis=1)
+    prev_v[:, first] = bn[fr.span_start].T
+    carried = _turn_cols(prev_t, tk, prev_v)
+    dpsi = np.arctan2((carried * side).sum(axis=0), (carried * ref).sum(axis=0))
+    psi = np.concatenate([np.cumsum(part) for part in np.split(dpsi, first[1:])])
+    theta = np.zeros(len(fr.span_start))
+    for s in np.flatnonzero(fr.span_end >= 0):
+        p = fr.span_last[s]
+        ul = np.cos(psi[p]) * ref[:, p] + np.sin(psi[p]) * side[:, p]
+        te = -bt[fr.span_end[s]]
+        ue = _turn_cols(tk[:, p:p + 1], te[:, None], ul[:, None])[:, 0]
+        nb = bn[fr.span_end[s]]
+        theta[s] = np.arctan2(ue @ np.cross(nb, te), ue @ nb)
+    phi = psi + theta[fr.span] * fr.frac
+    nk = np.cos(phi) * ref + np.sin(phi) * side
+    ca = coords[fr.span_start] * np.stack([np.ones_like(fr.span_sign), np.ones_like(fr.span_sign), fr.span_sign], 1)
+    cb = np.where((fr.span_end >= 0)[:, None], coords[fr.span_end] * [1.0, 1.0, -1.0], ca)
+    n = (fr.gather @ nk.T).T
+    tf = t[:, fr.framed]
+    n -= (n * tf).sum(axis=0) * tf
+    return t, length, _unit_cols(n)[0], (fr.cross_start @ ca + fr.cross_end @ cb).T
+
+
+def test_frame_kernel_matches_numpy_reference(grid):
+    _, _, net, mover = grid
+    fr = mover._frames
+    C = smooth_pose(net.rest_positions)
+    for got, want in zip(fr.evaluate(C), reference_frames(fr, C)):
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() < 1e-12

@@ -1,0 +1,282 @@
+"""Compiled per-frame kernels of the Profile Mover (numba).
+
+A frame of the Profile Mover walks every curve sample once: branch frames at
+the intersections, parallel transport along each span, torsion spread to the
+next intersection. Written as NumPy whole-array operations that is some 150
+small array calls a frame, whose dispatch alone outweighed the arithmetic
+(about 1 ms on the ICT face rig, a third of a frame beside its two solves);
+compiled, the same loops take a few tens of microseconds. The index arrays
+they walk are built once, at bind time, by ``deformers.profile_mover``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from math import atan2, cos, sin, sqrt
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _perp(a0, a1, a2):
+    """A unit vector perpendicular to unit (a0, a1, a2): crossed with its least-aligned axis."""
+    x, y, z = abs(a0), abs(a1), abs(a2)
+    if x <= y and x <= z:
+        r0, r1, r2 = 0.0, -a2, a1          # e_x × a
+    elif y <= z:
+        r0, r1, r2 = a2, 0.0, -a0          # e_y × a
+    else:
+        r0, r1, r2 = -a1, a0, 0.0          # e_z × a
+    n = sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    return r0 / n, r1 / n, r2 / n
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _turn(a0, a1, a2, b0, b1, b2, v0, v1, v2):
+    """v turned by the smallest rotation taking unit a to unit b."""
+    c = a0 * b0 + a1 * b1 + a2 * b2
+    if c < -1.0 + 1e-12:
+        # Opposite: a half turn about an axis perpendicular to a.
+        x0, x1, x2 = _perp(a0, a1, a2)
+        d = 2.0 * (x0 * v0 + x1 * v1 + x2 * v2)
+        return d * x0 - v0, d * x1 - v1, d * x2 - v2
+    w0, w1, w2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    k = (w0 * v0 + w1 * v1 + w2 * v2) / (1.0 + c)
+    return (c * v0 + (w1 * v2 - w2 * v1) + w0 * k,
+            c * v1 + (w2 * v0 - w0 * v2) + w1 * k,
+            c * v2 + (w0 * v1 - w1 * v0) + w2 * k)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def branch_frames(bv, nxt, left, right):
+    """Per branch (rows of ``bv``, the branch vectors): unit tangent, length, corner
+    normal of corner ``(i, nxt[i])`` and its cross-product norm, branch normal
+    (the mean of its ``left`` and ``right`` corner normals, made perpendicular)
+    and the paper's width."""
+    nb = bv.shape[0]
+    bt = np.empty((nb, 3))
+    bl = np.empty(nb)
+    for i in range(nb):
+        l = sqrt(bv[i, 0] ** 2 + bv[i, 1] ** 2 + bv[i, 2] ** 2)
+        bl[i] = l
+        for c in range(3):
+            bt[i, c] = bv[i, c] / l
+    m = np.empty((nb, 3))
+    cn = np.empty(nb)
+    for i in range(nb):
+        j = nxt[i]
+        x0 = bt[i, 1] * bt[j, 2] - bt[i, 2] * bt[j, 1]
+        x1 = bt[i, 2] * bt[j, 0] - bt[i, 0] * bt[j, 2]
+        x2 = bt[i, 0] * bt[j, 1] - bt[i, 1] * bt[j, 0]
+        l = sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        cn[i] = l
+        m[i, 0], m[i, 1], m[i, 2] = x0 / l, x1 / l, x2 / l
+    bn = np.empty((nb, 3))
+    bw = np.empty(nb)
+    for i in range(nb):
+        lf, rt = left[i], right[i]
+        u0, u1, u2 = m[lf, 0] + m[rt, 0], m[lf, 1] + m[rt, 1], m[lf, 2] + m[rt, 2]
+        k = u0 * bt[i, 0] + u1 * bt[i, 1] + u2 * bt[i, 2]
+        u0, u1, u2 = u0 - k * bt[i, 0], u1 - k * bt[i, 1], u2 - k * bt[i, 2]
+        l = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        bn[i, 0], bn[i, 1], bn[i, 2] = u0 / l, u1 / l, u2 / l
+        # w± = l_i + |c|(l_± − l_i), l_± the far branch of the corner on each side.
+        bw[i] = bl[i] + 0.5 * (cn[rt] * (bl[nxt[rt]] - bl[i]) + cn[lf] * (bl[lf] - bl[i]))
+    return bt, bl, m, cn, bn, bw
+
+
+@numba.njit(cache=True, error_model="numpy")
+def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
+                   cv_ptr, cv_idx, cv_val, cm_ptr, cm_idx, cm_val,
+                   order, first, span, span_start, span_end, span_sign, frac, last_pos, rest_ref,
+                   g_ptr, g_idx, g_val, framed, cs_ptr, cs_idx, cs_val, ce_ptr, ce_idx, ce_val):
+    """Per-sample tangents, lengths, framed normals and cross images (see ``_NetFrames.evaluate``)."""
+    M = d.shape[1]
+    t = np.empty((3, M))
+    length = np.empty(M)
+    for i in range(M):
+        l = sqrt(d[0, i] ** 2 + d[1, i] ** 2 + d[2, i] ** 2)
+        length[i] = l
+        for c in range(3):
+            t[c, i] = d[c, i] / l
+    nb = bv.shape[0]
+    F = len(framed)
+    n = np.empty((3, F))
+    cross = np.empty((3, F))
+    if nb == 0:
+        return t, length, n, cross
+    bt, bl, m, cn, bn, bw = branch_frames(bv, nxt, left, right)
+    coords = np.zeros((nb, 3))
+    if affine:
+        for i in range(nb):
+            g0 = g1 = g2 = 0.0
+            for k in range(cv_ptr[i], cv_ptr[i + 1]):
+                j, w = cv_idx[k], cv_val[k] * bl[cv_idx[k]]
+                g0 += w * bt[j, 0]
+                g1 += w * bt[j, 1]
+                g2 += w * bt[j, 2]
+            for k in range(cm_ptr[i], cm_ptr[i + 1]):
+                j = cm_idx[k]
+                w = cm_val[k] * sqrt(bl[j] * bl[nxt[j]] / (rest_bl[j] * rest_bl[nxt[j]]))
+                g0 += w * m[j, 0]
+                g1 += w * m[j, 1]
+                g2 += w * m[j, 2]
+            x0 = bn[i, 1] * bt[i, 2] - bn[i, 2] * bt[i, 1]
+            x1 = bn[i, 2] * bt[i, 0] - bn[i, 0] * bt[i, 2]
+            x2 = bn[i, 0] * bt[i, 1] - bn[i, 1] * bt[i, 0]
+            coords[i, 0] = g0 * bt[i, 0] + g1 * bt[i, 1] + g2 * bt[i, 2]
+            coords[i, 1] = g0 * x0 + g1 * x1 + g2 * x2
+            coords[i, 2] = g0 * bn[i, 0] + g1 * bn[i, 1] + g2 * bn[i, 2]
+    else:
+        for i in range(nb):
+            coords[i, 1] = bw[i] / rest_bw[i]
+    # Parallel transport along each span, measured against reference
+    # perpendiculars (see _NetFrames.evaluate for why angles add up).
+    K = len(order)
+    ref = np.empty((3, K))
+    side = np.empty((3, K))
+    psi = np.empty(K)
+    acc = 0.0
+    for p in range(K):
+        i = order[p]
+        a0, a1, a2 = t[0, i], t[1, i], t[2, i]
+        q0, q1, q2 = rest_ref[0, p], rest_ref[1, p], rest_ref[2, p]
+        k = q0 * a0 + q1 * a1 + q2 * a2
+        r0, r1, r2 = q0 - k * a0, q1 - k * a1, q2 - k * a2
+        l = sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if l >= 0.25:
+            r0, r1, r2 = r0 / l, r1 / l, r2 / l
+        else:
+            r0, r1, r2 = _perp(a0, a1, a2)
+        s0, s1, s2 = a1 * r2 - a2 * r1, a2 * r0 - a0 * r2, a0 * r1 - a1 * r0
+        ref[0, p], ref[1, p], ref[2, p] = r0, r1, r2
+        side[0, p], side[1, p], side[2, p] = s0, s1, s2
+        if first[p]:
+            b = span_start[span[p]]
+            sg = span_sign[span[p]]
+            p0, p1, p2 = sg * bt[b, 0], sg * bt[b, 1], sg * bt[b, 2]
+            v0, v1, v2 = bn[b, 0], bn[b, 1], bn[b, 2]
+            acc = 0.0
+        else:
+            j = order[p - 1]
+            p0, p1, p2 = t[0, j], t[1, j], t[2, j]
+            v0, v1, v2 = ref[0, p - 1], ref[1, p - 1], ref[2, p - 1]
+        c0, c1, c2 = _turn(p0, p1, p2, a0, a1, a2, v0, v1, v2)
+        acc += atan2(c0 * s0 + c1 * s1 + c2 * s2, c0 * r0 + c1 * r1 + c2 * r2)
+        psi[p] = acc
+    S = len(span_start)
+    theta = np.zeros(S)
+    for s in range(S):
+        e = span_end[s]
+        if e < 0:
+            continue
+        p = last_pos[s]
+        i = order[p]
+        cp, sp_ = cos(psi[p]), sin(psi[p])
+        u0 = cp * ref[0, p] + sp_ * side[0, p]
+        u1 = cp * ref[1, p] + sp_ * side[1, p]
+        u2 = cp * ref[2, p] + sp_ * side[2, p]
+        e0, e1, e2 = -bt[e, 0], -bt[e, 1], -bt[e, 2]
+        w0, w1, w2 = _turn(t[0, i], t[1, i], t[2, i], e0, e1, e2, u0, u1, u2)
+        n0, n1, n2 = bn[e, 0], bn[e, 1], bn[e, 2]
+        x0, x1, x2 = n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0
+        theta[s] = atan2(w0 * x0 + w1 * x1 + w2 * x2, w0 * n0 + w1 * n1 + w2 * n2)
+    nk = np.empty((3, K))
+    for p in range(K):
+        phi = psi[p] + theta[span[p]] * frac[p]
+        cp, sp_ = cos(phi), sin(phi)
+        for c in range(3):
+            nk[c, p] = cp * ref[c, p] + sp_ * side[c, p]
+    # Cross coordinates in the curve's direction: a backward branch's frame has
+    # t and n × t reversed, which flips the normal component.
+    ca = np.empty((S, 3))
+    cb = np.empty((S, 3))
+    for s in range(S):
+        b = span_start[s]
+        ca[s, 0], ca[s, 1], ca[s, 2] = coords[b, 0], coords[b, 1], coords[b, 2] * span_sign[s]
+        e = span_end[s]
+        if e >= 0:
+            cb[s, 0], cb[s, 1], cb[s, 2] = coords[e, 0], coords[e, 1], -coords[e, 2]
+        else:
+            cb[s, 0], cb[s, 1], cb[s, 2] = ca[s, 0], ca[s, 1], ca[s, 2]
+    for f in range(F):
+        n0 = n1 = n2 = 0.0
+        for k in range(g_ptr[f], g_ptr[f + 1]):
+            p, w = g_idx[k], g_val[k]
+            n0 += w * nk[0, p]
+            n1 += w * nk[1, p]
+            n2 += w * nk[2, p]
+        i = framed[f]
+        k = n0 * t[0, i] + n1 * t[1, i] + n2 * t[2, i]
+        n0, n1, n2 = n0 - k * t[0, i], n1 - k * t[1, i], n2 - k * t[2, i]
+        l = sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        n[0, f], n[1, f], n[2, f] = n0 / l, n1 / l, n2 / l
+        x0 = x1 = x2 = 0.0
+        for k in range(cs_ptr[f], cs_ptr[f + 1]):
+            s, w = cs_idx[k], cs_val[k]
+            x0 += w * ca[s, 0]
+            x1 += w * ca[s, 1]
+            x2 += w * ca[s, 2]
+        for k in range(ce_ptr[f], ce_ptr[f + 1]):
+            s, w = ce_idx[k], ce_val[k]
+            x0 += w * cb[s, 0]
+            x1 += w * cb[s, 1]
+            x2 += w * cb[s, 2]
+        cross[0, f], cross[1, f], cross[2, f] = x0, x1, x2
+    return t, length, n, cross
+
+
+@numba.njit(cache=True, error_model="numpy")
+def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame):
+    """``F − I`` per frame as (M, 9) rows, column ``3b + a`` holding entry ``(a, b)``.
+
+    Framed samples: ``F = [s t, side, up] · [t̆, n̆ × t̆, n̆]ᵀ`` with ``s = l / l̆``,
+    ``side`` the cross image in the posed frame and ``up = √|s w| n``
+    (``rest_frame`` holds the rest columns, (column, xyz, framed sample)).
+    Samples of isolated curves: ``s`` times the smallest rotation ``t̆ → t``.
+    """
+    M = t.shape[1]
+    G = np.empty((M, 9))
+    for f in range(len(framed)):
+        i = framed[f]
+        s = length[i] / rest_l[i]
+        t0, t1, t2 = t[0, i], t[1, i], t[2, i]
+        n0, n1, n2 = n[0, f], n[1, f], n[2, f]
+        c0, c1, c2 = cross[0, f], cross[1, f], cross[2, f]
+        x0, x1, x2 = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0
+        h = sqrt(abs(s * c1))
+        col = np.empty((3, 3))
+        col[0, 0], col[0, 1], col[0, 2] = s * t0, s * t1, s * t2
+        col[1, 0] = c0 * t0 + c1 * x0 + c2 * n0
+        col[1, 1] = c0 * t1 + c1 * x1 + c2 * n1
+        col[1, 2] = c0 * t2 + c1 * x2 + c2 * n2
+        col[2, 0], col[2, 1], col[2, 2] = h * n0, h * n1, h * n2
+        for a in range(3):
+            for b in range(3):
+                G[i, 3 * b + a] = (col[0, a] * rest_frame[0, b, f] + col[1, a] * rest_frame[1, b, f]
+                                   + col[2, a] * rest_frame[2, b, f]) - (1.0 if a == b else 0.0)
+    for i in iso:
+        s = length[i] / rest_l[i]
+        a0, a1, a2 = rest_t[0, i], rest_t[1, i], rest_t[2, i]
+        b0, b1, b2 = t[0, i], t[1, i], t[2, i]
+        R = np.empty((3, 3))
+        c = a0 * b0 + a1 * b1 + a2 * b2
+        if c < -1.0 + 1e-12:
+            x = _perp(a0, a1, a2)
+            for p in range(3):
+                for q in range(3):
+                    R[p, q] = 2.0 * x[p] * x[q] - (1.0 if p == q else 0.0)
+        else:
+            w = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+            for p in range(3):
+                for q in range(3):
+                    R[p, q] = w[p] * w[q] / (1.0 + c) + (c if p == q else 0.0)
+            R[0, 1] -= w[2]
+            R[0, 2] += w[1]
+            R[1, 0] += w[2]
+            R[1, 2] -= w[0]
+            R[2, 0] -= w[1]
+            R[2, 1] += w[0]
+        for a in range(3):
+            for b in range(3):
+                G[i, 3 * b + a] = s * R[a, b] - (1.0 if a == b else 0.0)
+    return G
