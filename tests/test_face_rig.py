@@ -226,9 +226,9 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                    "into each other, and a lip's inner wall pushed through its skin, back out, but not skin the "
                    "pose folds onto itself within one lip, nor the mouth corners, where the two lips are one body "
                    "and are not tested (ICT's lips already pass through each other there at rest). Left: built-in "
-                   "face ah 32 (folds of the lower lip's inner wall), surprise 6, jaw_left/right 13; ICT smile 80, "
-                   "ee 50, lip_press 20, jaw_left/right 19, funnel 14, sneer 13, oo 8, ah/snarl/surprise 2 faces "
-                   "(without the node: built-in ah 47, surprise 48; ICT smile 168, lip_press 156, funnel 186)")
+                   "face ah 18 (folds of the lower lip's inner wall), jaw_left/right 12; ICT smile 80, ee 50, "
+                   "lip_press 20, jaw_left/right 19, sneer 13, oo 8, funnel/ah/snarl/surprise 2 faces (without "
+                   "the node: built-in ah 52, surprise 36; ICT smile 168, lip_press 156, funnel 70)")
 @pytest.mark.parametrize("which", ["face", "ict_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces

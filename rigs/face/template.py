@@ -434,9 +434,14 @@ def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, bac
         net.set_weight("depth", pid, 0.0)
     if back is not None:
         # The bag is its own part of the net: every map gets a value at each end.
+        # A lone bag curve runs down the middle of the cavity: it belongs to
+        # neither lip (v = ½), so the jaw takes it half-way, and the inner
+        # wall behind each lip shears by half as much as it would were the
+        # bag held with the upper lip.
+        single = len(bag_fronts) == 1
         for k, front in enumerate(bag_fronts):
-            for name, value in (("u", 0.5), ("v", 1.0 - k), ("radial", 0.0), ("depth", 0.0)):
+            for name, value in (("u", 0.5), ("v", 0.5 if single else 1.0 - k), ("radial", 0.0), ("depth", 0.0)):
                 net.set_weight(name, front, value)
-        for name, value in (("u", 0.5), ("v", 1.0 if len(bag_fronts) == 1 else 0.5),
+        for name, value in (("u", 0.5), ("v", 0.5),
                             ("radial", 0.0), ("depth", 1.0)):
             net.set_weight(name, back, value)
