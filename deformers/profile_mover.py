@@ -115,36 +115,6 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return v / n[..., None], n
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise cross products of (3, K) arrays."""
-    return np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
-
-
-def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) smallest rotations taking unit vectors ``a`` to unit vectors ``b``."""
-    v = cross_rows(a, b)
-    c = np.einsum("kd,kd->k", a, b)
-    flip = c < -1.0 + 1e-12
-    # I + [v]× + [v]×²/(1+c) = c I + [v]× + v vᵀ/(1+c), since [v]×² = v vᵀ − |v|² I.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        R = (v / (1.0 + c)[:, None])[:, :, None] * v[:, None, :] + _skew(v)
-    R[:, [0, 1, 2], [0, 1, 2]] += c[:, None]
-    if flip.any():
-        # Opposite vectors: a half turn about any axis perpendicular to a.
-        af = a[flip]
-        e = np.eye(3)[np.argmin(np.abs(af), axis=1)]
-        ax, _ = _unit(cross_rows(af, e))
-        R[flip] = 2.0 * ax[:, :, None] * ax[:, None, :] - np.eye(3)
-    return R
-
-
 # ---------------------------------------------------------------------------
 # frames from the net
 
@@ -221,7 +191,7 @@ class _NetFrames:
             for p in dead:
                 kinds[p] = "regular"
         nb = len(br_point)
-        self.nb, self.Br, self.next, self.prev = nb, Br, nxt, prv
+        self.nb, self.Br, self.next = nb, Br, nxt
         # Each branch takes its frame from the nearest proper corner on either
         # side: its own two corners, unless one is degenerate (nearly 0° or
         # 180°: curves leaving together, a T-junction). Branches leaving
@@ -546,7 +516,7 @@ class ProfileMover:
         self._rest_t, self._rest_l = t, length
         # Rest frame columns t̆, n̆ × t̆, n̆ as (column, xyz, sample), framed samples only.
         tf = t[:, self._frames.framed]
-        self._rest_frame = np.stack([tf, _cross3(n, tf), n])
+        self._rest_frame = np.ascontiguousarray(np.stack([tf, cross_rows(n.T, tf.T).T, n]))
         self._rest_samples = fine.samples
         self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
         self._kBt_rest = self._kBt @ fine.samples
