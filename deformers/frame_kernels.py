@@ -48,10 +48,37 @@ def _turn(a0, a1, a2, b0, b1, b2, v0, v1, v2):
 
 @numba.njit(cache=True, error_model="numpy")
 def branch_frames(bv, nxt, left, right):
-    """Per branch (rows of ``bv``, the branch vectors): unit tangent, length, corner
-    normal of corner ``(i, nxt[i])`` and its cross-product norm, branch normal
-    (the mean of its ``left`` and ``right`` corner normals, made perpendicular)
-    and the paper's width."""
+    """Frames of the branches leaving the net's intersections.
+
+    Parameters
+    ----------
+    bv : (B, 3) array
+        Branch vectors.
+    nxt : (B,) int array
+        The next branch counter-clockwise about the same intersection.
+    left, right : (B,) int arrays
+        The corners ``(j, nxt[j])`` whose normals a branch averages.
+
+    Returns
+    -------
+    bt : (B, 3) unit tangents
+    bl : (B,) lengths
+    m : (B, 3) corner normals of corners ``(i, nxt[i])``
+    cn : (B,) their cross-product norms
+    bn : (B, 3) branch normals (mean of the two corner normals, made perpendicular)
+    bw : (B,) the paper's widths ``l + |c|(l_± − l)`` averaged over both sides
+
+    Examples
+    --------
+    Three branches in the plane z = 0, 120° apart: every normal is +z.
+
+    >>> c, s = np.cos(2 * np.pi / 3), np.sin(2 * np.pi / 3)
+    >>> bv = np.array([[1.0, 0, 0], [c, s, 0], [c, -s, 0]])
+    >>> nxt = np.array([1, 2, 0])
+    >>> bn = branch_frames(bv, nxt, np.array([2, 0, 1]), np.arange(3))[4]
+    >>> bn.round(12).tolist()
+    [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]
+    """
     nb = bv.shape[0]
     bt = np.empty((nb, 3))
     bl = np.empty(nb)
@@ -86,10 +113,54 @@ def branch_frames(bv, nxt, left, right):
 
 @numba.njit(cache=True, error_model="numpy")
 def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
-                   cv_ptr, cv_idx, cv_val, cm_ptr, cm_idx, cm_val,
-                   order, first, span, span_start, span_end, span_sign, frac, last_pos, rest_ref,
-                   g_ptr, g_idx, g_val, framed, cs_ptr, cs_idx, cs_val, ce_ptr, ce_idx, ce_val):
-    """Per-sample tangents, lengths, framed normals and cross images (see ``_NetFrames.evaluate``)."""
+               cv_ptr, cv_idx, cv_val, cm_ptr, cm_idx, cm_val,
+               order, first, span, span_start, span_end, span_sign, frac, last_pos, rest_ref,
+               g_ptr, g_idx, g_val, framed, cs_ptr, cs_idx, cs_val, ce_ptr, ce_idx, ce_val):
+    """Per-sample tangents, lengths, framed normals and cross images of a posed net.
+
+    The body of ``deformers.profile_mover._NetFrames.evaluate``; every index
+    array is one of its bind-time attributes of the same name, sparse maps
+    passed as CSR triples (``*_ptr``, ``*_idx``, ``*_val``).
+
+    Parameters
+    ----------
+    d : (3, M) array
+        Finite-difference tangent vectors of the frame samples.
+    bv : (B, 3) array
+        Branch vectors at the intersections.
+    nxt, left, right : (B,) int arrays
+        Counter-clockwise next branch; the corners each branch takes its
+        normal from.
+    rest_bl, rest_bw : (B,) arrays
+        Rest branch lengths and widths.
+    affine : bool
+        Cross direction by the corners' affine maps (else by width ratios).
+    cv_*, cm_* : CSR (B × B)
+        The cross image as combinations of branch vectors and scaled corner normals.
+    order, first, span, frac : (K,) arrays
+        Transport positions (samples in span order), span starts, span of
+        each position, arc fraction along its span.
+    span_start, span_end, span_sign, last_pos : (S,) arrays
+        Per span: start branch, end branch (−1: none), start direction,
+        last position.
+    rest_ref : (3, K) array
+        Rest normals at the positions (zeros: use an axis).
+    g_*, framed
+        Positions → framed samples (CSR, F × K) and the framed samples.
+    cs_*, ce_*
+        Spans → framed samples (CSR, F × S): weights of the start and end cross images.
+
+    Returns
+    -------
+    t : (3, M) unit tangents
+    length : (M,) tangent lengths
+    n : (3, F) unit normals of the framed samples
+    cross : (3, F) cross images of the framed samples
+
+    Examples
+    --------
+    Used through ``ProfileMover``; see :mod:`deformers.profile_mover`.
+    """
     M = d.shape[1]
     t = np.empty((3, M))
     length = np.empty(M)
@@ -230,9 +301,35 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
     """``F − I`` per frame as (M, 9) rows, column ``3b + a`` holding entry ``(a, b)``.
 
     Framed samples: ``F = [s t, side, up] · [t̆, n̆ × t̆, n̆]ᵀ`` with ``s = l / l̆``,
-    ``side`` the cross image in the posed frame and ``up = √|s w| n``
-    (``rest_frame`` holds the rest columns, (column, xyz, framed sample)).
+    ``side`` the cross image in the posed frame and ``up = √|s w| n``.
     Samples of isolated curves: ``s`` times the smallest rotation ``t̆ → t``.
+
+    Parameters
+    ----------
+    t, length, n, cross
+        As returned by :func:`net_frames`.
+    framed, iso : int arrays
+        Samples on curves with and without an intersection.
+    rest_t : (3, M) array
+        Rest tangents.
+    rest_l : (M,) array
+        Rest tangent lengths.
+    rest_frame : (3, 3, F) array
+        Rest frame columns ``t̆, n̆ × t̆, n̆`` (column, xyz, framed sample).
+
+    Returns
+    -------
+    (M, 9) array
+
+    Examples
+    --------
+    An isolated sample stretched to twice its length, unturned:
+
+    >>> t = np.array([[1.0], [0.0], [0.0]])
+    >>> G = frame_gradients(t, np.array([2.0]), np.zeros((3, 0)), np.zeros((3, 0)),
+    ...                     np.zeros(0, np.int64), np.array([0]), t, np.array([1.0]), np.zeros((3, 3, 0)))
+    >>> G.reshape(3, 3).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
     M = t.shape[1]
     G = np.empty((M, 9))
