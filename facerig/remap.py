@@ -195,7 +195,9 @@ def _pchip_tangents(p: np.ndarray, v: np.ndarray) -> np.ndarray:
             continue
         w1, w2 = 2 * h[1:] + h[:-1], h[1:] + 2 * h[:-1]
         flat = (np.sign(d[1:]) != np.sign(d[:-1])) | (d[1:] == 0) | (d[:-1] == 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # A near-zero slope overflows w / d to inf, and the harmonic mean to 0,
+        # which is its limit: no warning for that.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             inner = (w1 + w2) / (w1 / d[:-1] + w2 / d[1:])   # weighted harmonic mean
         m[sl.start + 1:sl.stop - 1] = np.where(flat, 0.0, inner)
         m[sl.start] = _pchip_end(h[0], h[1], d[0], d[1])
