@@ -333,45 +333,19 @@ def write(tmp_path, name, text):
     return p
 
 
-def test_obj_face_index_out_of_range_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "# c\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n\nf 1 2 9\n")
-    with pytest.raises(MeshError, match=r"m\.obj, line 7: face refers to a point"):
-        io.read_mesh(p)
-
-
-def test_obj_face_index_zero(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 0 1 2\n")
-    with pytest.raises(MeshError, match="line 4"):
-        io.read_mesh(p)
-
-
-def test_obj_nan_coordinate_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
-    with pytest.raises(MeshError, match=r"line 3: non-finite coordinate"):
-        io.read_mesh(p)
-
-
-def test_obj_garbled_coordinate_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 zz\nf 1 2 3\n")
-    with pytest.raises(MeshError, match=r"line 3: unreadable coordinates"):
-        io.read_mesh(p)
-
-
-def test_obj_truncated_vertex_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\nv 1 1")
-    with pytest.raises(MeshError, match=r"line 5: a vertex needs 3 coordinates"):
-        io.read_mesh(p)
-
-
-def test_obj_truncated_face_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\nf 1 2")
-    with pytest.raises(MeshError, match=r"line 5: a face needs at least 3 corners"):
-        io.read_mesh(p)
-
-
-def test_obj_garbled_face_names_line(tmp_path):
-    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 x\n")
-    with pytest.raises(MeshError, match=r"line 4: unreadable face indices"):
+@pytest.mark.parametrize("text, message", [
+    ("# c\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n\nf 1 2 9\n", r"m\.obj, line 7: face refers to a point"),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 0 1 2\n", "line 4"),
+    ("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", r"line 3: non-finite coordinate"),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 zz\nf 1 2 3\n", r"line 3: unreadable coordinates"),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\nv 1 1", r"line 5: a vertex needs 3 coordinates"),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\nf 1 2", r"line 5: a face needs at least 3 corners"),
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 x\n", r"line 4: unreadable face indices"),
+], ids=["index_out_of_range", "index_zero", "nan_coordinate", "garbled_coordinate", "truncated_vertex",
+        "truncated_face", "garbled_face"])
+def test_obj_errors_name_the_line(tmp_path, text, message):
+    p = write(tmp_path, "m.obj", text)
+    with pytest.raises(MeshError, match=message):
         io.read_mesh(p)
 
 
