@@ -33,6 +33,7 @@ from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.io import read_mesh
 from facerig.mesh import PolyMesh
+from facerig.plot import draw_curvenet, draw_mesh
 from facerig.solver import SparseCholesky
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -362,66 +363,34 @@ def fidelity(mesh: PolyMesh, net: Curvenet, with_oracle: bool = True):
 
 def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
     """Front views: neutral (with the net), sculpt, harmonic and Profile Mover, coloured by error."""
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    tri, face_of = mesh.triangles
     P = mesh.points
-    comp = mesh.components
-    keep = (comp[tri] == comp[net.bindings()[1][0, 0]]).all(1)
-    c = P[tri].mean(1)
-    keep &= (c[:, 2] > 4.0) & (c[:, 1] > -11) & (c[:, 1] < 5) & (np.abs(c[:, 0]) < 9.5)
-    tri = tri[keep]
-    light = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
+    cen = np.add.reduceat(P[mesh.face_indices], mesh.face_offsets[:-1]) / mesh.face_counts[:, None]
+    face = mesh.components[mesh.face_indices[mesh.face_offsets[:-1]]] == mesh.components[net.bindings()[1][0, 0]]
+    crop = face & (cen[:, 2] > 4.0) & (cen[:, 1] > -11) & (cen[:, 1] < 5) & (np.abs(cen[:, 0]) < 9.5)
     cmap = plt.get_cmap("inferno")
-
-    def draw(ax, X, err=None, title="", vmax=1.0):
-        V = X[tri]
-        nrm = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-30
-        shade = 0.35 + 0.65 * np.clip(nrm @ light, 0, 1)
-        if err is None:
-            col = np.stack([shade] * 3 + [np.ones_like(shade)], 1) * [0.85, 0.8, 0.75, 1]
-        else:
-            col = cmap(np.clip(err[tri].mean(1) / vmax, 0, 1) * 0.9)
-            col[:, :3] *= shade[:, None]
-        V3 = np.stack([V[..., 0], -V[..., 2], V[..., 1]], -1)      # depth along the view axis
-        ax.add_collection3d(Poly3DCollection(V3, facecolors=col, edgecolors="none"))
-        ax.set_xlim(-9.5, 9.5)
-        ax.set_ylim(-14, 5)
-        ax.set_zlim(-11, 5)
-        ax.set_box_aspect((19, 3, 16), zoom=1.45)
-        ax.view_init(elev=0, azim=-90)
-        ax.set_proj_type("ortho")
-        ax.set_axis_off()
-        ax.set_title(title, fontsize=9)
-
     names = list(shapes)
-    fig = plt.figure(figsize=(12, 3.2 * len(names)), dpi=90)
+    fig, axes = plt.subplots(len(names), 4, figsize=(12, 3.2 * len(names)), dpi=90, squeeze=False)
     fig.subplots_adjust(left=0.0, right=0.9, bottom=0.0, top=0.97, wspace=0.0, hspace=0.08)
-    for i, name in enumerate(names):
+    for row, name in zip(axes, names):
         sculpt, harm, pm, moved, scale = shapes[name]
         disp = np.linalg.norm(sculpt - P, axis=1) / scale
         e_h = np.linalg.norm(harm - sculpt, axis=1) / scale
         e_p = np.linalg.norm(pm - sculpt, axis=1) / scale
-        ax = fig.add_subplot(len(names), 4, 4 * i + 1, projection="3d")
-        ax.computed_zorder = False                 # draw the net over the surface
-        draw(ax, P, title="neutral + net" if i == 0 else "neutral")
-        if i == 0:
-            C = net.rest_positions
-            for cv in net.curves:
-                ids = cv.points + cv.points[:1] if cv.closed else cv.points
-                ax.plot(C[ids, 0], -C[ids, 2] - 0.3, C[ids, 1], color="tab:cyan", lw=0.8, zorder=10)
-        draw(fig.add_subplot(len(names), 4, 4 * i + 2, projection="3d"), sculpt, disp, f"{name}: sculpt (|d| / mean |d|)", 3.0)
-        mh = e_h[moved].mean()
-        mp = e_p[moved].mean()
-        draw(fig.add_subplot(len(names), 4, 4 * i + 3, projection="3d"), harm, e_h, f"harmonic, error {mh:.3f}")
-        draw(fig.add_subplot(len(names), 4, 4 * i + 4, projection="3d"), pm, e_p, f"Profile Mover, error {mp:.3f}")
-    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1 / 0.9))
-    cax = fig.add_axes([0.91, 0.3, 0.015, 0.4])
-    fig.colorbar(sm, cax=cax, label="error / sculpt's mean displacement (sculpt column: |d| ÷ 3)")
+        R = draw_mesh(row[0], mesh, mask=crop)
+        if name == names[0]:
+            draw_curvenet(row[0], net, R, linewidth=0.8, point_size=4.0)
+        row[0].set_title("neutral + net" if name == names[0] else "neutral", fontsize=9)
+        for ax, X, err, vmax, title in (
+                (row[1], sculpt, disp, 3.0, f"{name}: sculpt (|d| / mean |d|)"),
+                (row[2], harm, e_h, 1.0, f"harmonic, error {e_h[moved].mean():.3f}"),
+                (row[3], pm, e_p, 1.0, f"Profile Mover, error {e_p[moved].mean():.3f}")):
+            draw_mesh(ax, mesh, points=X, vertex_values=err, vmin=0.0, vmax=vmax, cmap=cmap, mask=crop)
+            ax.set_title(title, fontsize=9)
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
+    fig.colorbar(sm, cax=fig.add_axes([0.91, 0.3, 0.015, 0.4]),
+                 label="error / sculpt's mean displacement (sculpt column: |d| ÷ 3)")
     fig.savefig(path)
     plt.close(fig)
 
@@ -458,51 +427,29 @@ LOSSES = """Where and why (see the pictures; numbers from the tables above):
 
 def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
     """Where the Profile Mover is worse than harmonic interpolation: the mouth
-    from the front and from the character's left, coloured by the difference
-    of the two errors (red: the mover is worse), for the sculpts ``names``."""
-    import matplotlib
-    matplotlib.use("Agg")
+    from the front, from the character's left, and its inside from the
+    midline, coloured by the difference of the two errors (red: the mover is
+    worse), for the sculpts ``names``."""
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    tri, _ = mesh.triangles
     P = mesh.points
-    c = P[tri].mean(1)
-    face = mesh.components[tri[:, 0]] == mesh.components[shapes[names[0]][3].nonzero()[0][0]]
+    cen = np.add.reduceat(P[mesh.face_indices], mesh.face_offsets[:-1]) / mesh.face_counts[:, None]
+    face = (mesh.components[mesh.face_indices[mesh.face_offsets[:-1]]]
+            == mesh.components[shapes[names[0]][3].nonzero()[0][0]])
+    box = face & (cen[:, 1] > -8) & (cen[:, 1] < 0)
+    views = (("front", "front", box & (cen[:, 2] > 7.0) & (np.abs(cen[:, 0]) < 5.5)),
+             ("left side", "side", box & (cen[:, 0] > 0.0) & (cen[:, 2] > 4)),
+             ("inside: left half from the midline", (-90.0, 0.0), box & (cen[:, 0] > 0.05) & (cen[:, 2] > 4)))
     cmap = plt.get_cmap("RdBu_r")
-    light = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
-    fig = plt.figure(figsize=(13, 4.2 * len(names)), dpi=90)
+    fig, axes = plt.subplots(len(names), 3, figsize=(13, 4.2 * len(names)), dpi=90, squeeze=False)
     fig.subplots_adjust(left=0.0, right=0.88, bottom=0.0, top=0.93, wspace=0.0, hspace=0.12)
-    for i, name in enumerate(names):
+    for row, name in zip(axes, names):
         sculpt, harm, pm, moved, scale = shapes[name]
         diff = (np.linalg.norm(pm - sculpt, axis=1) - np.linalg.norm(harm - sculpt, axis=1)) / scale
-        box = face & (c[:, 1] > -8) & (c[:, 1] < 0)
-        for j, (view, keep) in enumerate((
-                ("front", box & (c[:, 2] > 7.0) & (np.abs(c[:, 0]) < 5.5)),
-                ("left side", box & (c[:, 0] > 0.0) & (c[:, 2] > 4)),
-                ("inside: left half from the midline", box & (c[:, 0] > 0.05) & (c[:, 2] > 4)))):
-            V = sculpt[tri[keep]]
-            nrm = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
-            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-30
-            lt = (light, np.array([1.0, 0.3, 0.3]), np.array([-1.0, 0.3, 0.3]))[j]
-            shade = 0.45 + 0.55 * np.abs(nrm @ (lt / np.linalg.norm(lt)))
-            col = cmap(0.5 + 0.5 * np.clip(diff[tri[keep]].mean(1) / 0.3, -1, 1))
-            col[:, :3] *= shade[:, None]
-            # the view axis is the second plot axis: -z from the front, -x from the left
-            V3 = (np.stack([V[..., 0], -V[..., 2], V[..., 1]], -1),
-                  np.stack([-V[..., 2], -V[..., 0], V[..., 1]], -1),
-                  np.stack([V[..., 2], V[..., 0], V[..., 1]], -1))[j]
-            ax = fig.add_subplot(len(names), 3, 3 * i + j + 1, projection="3d")
-            ax.add_collection3d(Poly3DCollection(V3, facecolors=col, edgecolors="none"))
-            lim = ((-5.5, 5.5), (-13.5, -2.5), (2.5, 13.5))[j]
-            ax.set_xlim(*lim)
-            ax.set_ylim(-14, 14)
-            ax.set_zlim(-8.5, 0.5)
-            ax.set_box_aspect((11, 2, 9), zoom=1.3)
-            ax.view_init(elev=0, azim=-90)
-            ax.set_proj_type("ortho")
-            ax.set_axis_off()
-            ax.set_title(f"{name}, {view}", fontsize=10)
+        for ax, (label, view, keep) in zip(row, views):
+            draw_mesh(ax, mesh, points=sculpt, vertex_values=diff, vmin=-0.3, vmax=0.3, cmap=cmap,
+                      view=view, mask=keep)
+            ax.set_title(f"{name}, {label}", fontsize=10)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(-0.3, 0.3))
     fig.colorbar(sm, cax=fig.add_axes([0.9, 0.25, 0.02, 0.5]),
                  label="(mover − harmonic) error / mean |d|\nred: mover worse")
