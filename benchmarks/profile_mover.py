@@ -211,7 +211,7 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
         "loop_outer": r_border + half * (1.0 * c2 + np.where(up, 0.5, 0.95) * s2),
     }
     comp = mesh.components
-    face_ok = comp[mesh.face_indices[mesh.face_offsets[:-1]]] == comp[upper]
+    face_ok = mesh.face_components == comp[upper]
     net = Curvenet(mesh)
     rings = []
     # Spokes follow the mesh across the lip and into the mouth socket: from
@@ -367,7 +367,7 @@ def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
 
     P = mesh.points
     cen = np.add.reduceat(P[mesh.face_indices], mesh.face_offsets[:-1]) / mesh.face_counts[:, None]
-    face = mesh.components[mesh.face_indices[mesh.face_offsets[:-1]]] == mesh.components[net.bindings()[1][0, 0]]
+    face = mesh.face_components == mesh.components[net.bindings()[1][0, 0]]
     crop = face & (cen[:, 2] > 4.0) & (cen[:, 1] > -11) & (cen[:, 1] < 5) & (np.abs(cen[:, 0]) < 9.5)
     cmap = plt.get_cmap("inferno")
     names = list(shapes)
@@ -434,8 +434,7 @@ def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
 
     P = mesh.points
     cen = np.add.reduceat(P[mesh.face_indices], mesh.face_offsets[:-1]) / mesh.face_counts[:, None]
-    face = (mesh.components[mesh.face_indices[mesh.face_offsets[:-1]]]
-            == mesh.components[shapes[names[0]][3].nonzero()[0][0]])
+    face = mesh.face_components == mesh.components[shapes[names[0]][3].nonzero()[0][0]]
     box = face & (cen[:, 1] > -8) & (cen[:, 1] < 0)
     views = (("front", "front", box & (cen[:, 2] > 7.0) & (np.abs(cen[:, 0]) < 5.5)),
              ("left side", "side", box & (cen[:, 0] > 0.0) & (cen[:, 2] > 4)),

@@ -442,7 +442,7 @@ def lip_flags(mesh: PolyMesh, seam_upper, seam_lower, side, reach: float, wall_r
     fi, off = mesh.face_indices, mesh.face_offsets[:-1]
     every = lambda x: np.logical_and.reduceat(x[fi], off)  # noqa: E731
     comp = mesh.components
-    skin = (comp == comp[up[0]])[fi[off]]
+    skin = mesh.face_components == comp[up[0]]
     # Upper and lower by the map and by which seam is nearer; at the corners,
     # where the two disagree or tie, the lips are one body and neither is tested.
     nearer = np.add.reduceat(np.clip(du - dl, -1e9, 1e9)[fi], off)

@@ -112,7 +112,7 @@ class Binding:
         groups: dict[tuple, list[int]] = {}
         for k, c in enumerate(curvenet.curves):
             groups.setdefault(tuple(np.unique(comps[vids[c.points, 0]]).tolist()), []).append(k)
-        face_comp = comps[mesh.face_indices[mesh.face_offsets[:-1]]]
+        face_comp = mesh.face_components
         parts = []
         for key, curves in groups.items():
             rows = np.flatnonzero(np.isin(self.raster.curve, curves))

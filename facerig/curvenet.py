@@ -167,7 +167,7 @@ class Curvenet:
             raise CurvenetError(
                 f"component {component} does not exist; the mesh has {self.mesh.n_components}")
         if component not in self._part_locators:
-            faces = self.mesh.components[self.mesh.face_indices[self.mesh.face_offsets[:-1]]] == component
+            faces = self.mesh.face_components == component
             self._part_locators[component] = SurfaceLocator(self.mesh, faces)
         return self._part_locators[component]
 

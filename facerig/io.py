@@ -436,7 +436,7 @@ def _token_lines(text: bytes) -> tuple[np.ndarray, np.ndarray]:
     start = ~space
     start[1:] &= space[:-1]
     at = np.flatnonzero(start)
-    return at, np.cumsum(b == 10)[at] - (b[at] == 10)
+    return at, np.cumsum(b == 10)[at]
 
 
 def _read_off(path: Path) -> PolyMesh:
@@ -584,13 +584,8 @@ def _obj_faces(path: Path, data: bytes, frows: list[bytes], n_points: int) -> tu
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     # Keep only the point index of each v/vt/vn corner.
     blob = _SLASH_TAIL.sub(b"", b"\n".join(frows))
-    # Corners per face = tokens per line: count token starts per line.
-    b = np.frombuffer(blob, dtype=np.uint8)
-    space = (b == 32) | (b == 9) | (b == 13) | (b == 10)
-    start = ~space
-    start[1:] &= space[:-1]
-    line_id = np.cumsum(b == 10)
-    counts = np.bincount(line_id[start], minlength=len(frows))
+    # Corners per face = tokens per line.
+    counts = np.bincount(_token_lines(blob)[1], minlength=len(frows))
     if (counts < 3).any():
         line, text = _line_of(data, _F_LINE, int(np.flatnonzero(counts < 3)[0]))
         raise MeshError(f"{path}, line {line}: a face needs at least 3 corners, got {text!r}")

@@ -98,14 +98,12 @@ def face_blocks(mesh: PolyMesh, lam: float = 1.0) -> list[tuple[np.ndarray, np.n
     offsets, counts = mesh.face_offsets, mesh.face_counts
     scale = mesh.mean_edge_length() if mesh.n_faces else 1.0
     area_eps = 1e-12 * scale * scale
-    groups, n_degenerate = [], 0
+    groups = []
     for n in np.unique(counts):
         faces = np.flatnonzero(counts == n)
         idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]   # (F, n)
-        X = mesh.points[idx]
-        a = 0.5 * np.cross(X, np.roll(X, -1, axis=1)).sum(axis=1)
-        n_degenerate += int((np.linalg.norm(a, axis=1) <= area_eps).sum())
-        groups.append((faces, idx, face_stiffness(X, lam, area_eps)))
+        groups.append((faces, idx, face_stiffness(mesh.points[idx], lam, area_eps)))
+    n_degenerate = int((np.linalg.norm(mesh.face_vector_areas(), axis=1) <= area_eps).sum())
     if n_degenerate:
         warnings.warn(
             f"{n_degenerate} face(s) have zero area; they contribute only their "

@@ -166,8 +166,8 @@ class PolyMesh:
         out._counts = self._counts
         out._indices = self._indices
         # Topology does not depend on positions: share what is cached.
-        for name in ("face_offsets", "corner_face", "corner_next", "edges",
-                     "_half_edges", "boundary_loops", "components"):
+        for name in ("face_offsets", "corner_face", "corner_next", "edges", "_edge_keys",
+                     "_half_edges", "boundary_loops", "components", "face_components"):
             if name in self.__dict__:
                 out.__dict__[name] = self.__dict__[name]
         return out
@@ -195,10 +195,19 @@ class PolyMesh:
         return np.stack([self._indices, self._indices[self.corner_next]], axis=1)
 
     @cached_property
+    def _edge_keys(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unique undirected edge keys ``low · N + high`` and how many half-edges run each."""
+        he = self._half_edges.astype(np.int64)
+        n = max(self.n_points, 1)
+        return np.unique(np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]),
+                         return_counts=True)
+
+    @cached_property
     def edges(self) -> np.ndarray:
         """(E, 2) unique undirected edges, each as ``(low, high)`` point indices."""
-        he = np.sort(self._half_edges, axis=1)
-        e = np.unique(he, axis=0)
+        keys, _ = self._edge_keys
+        n = max(self.n_points, 1)
+        e = np.stack([keys // n, keys % n], axis=1)
         e.flags.writeable = False
         return e
 
@@ -223,8 +232,7 @@ class PolyMesh:
         # Directed keys repeat when two faces run an edge the same way;
         # undirected keys count how many faces share it.
         directed, dcount = np.unique(he[:, 0] * n + he[:, 1], return_counts=True)
-        lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
-        undirected, ucount = np.unique(lo * n + hi, return_counts=True)
+        undirected, ucount = self._edge_keys
         non_manifold = undirected[ucount > 2]
         d = directed[dcount > 1]
         misoriented = np.unique(np.minimum(d // n, d % n) * n + np.maximum(d // n, d % n))
@@ -245,6 +253,11 @@ class PolyMesh:
         >>> m.mean_edge_length()
         2.0
         """
+        return self._mean_edge
+
+    @cached_property
+    def _mean_edge(self) -> float:
+        # Geometry, not topology: with_points does not share it.
         e = self.edges
         if len(e) == 0:
             raise MeshError("the mesh has no edges")
@@ -296,6 +309,11 @@ class PolyMesh:
         _, labels = connected_components(adj, directed=False)
         labels.flags.writeable = False
         return labels
+
+    @cached_property
+    def face_components(self) -> np.ndarray:
+        """(F,) connected-component label of each face (that of its first corner)."""
+        return self.components[self._indices[self.face_offsets[:-1]]]
 
     @property
     def n_components(self) -> int:

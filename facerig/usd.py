@@ -112,8 +112,9 @@ def _curve_arrays(curves, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
 # -- writing --------------------------------------------------------------
 
 
-def _extent(p: np.ndarray) -> Vt.Vec3fArray:
-    return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)]))
+def _extent(p: np.ndarray, pad: float = 0.0) -> Vt.Vec3fArray:
+    # Curves' extent includes their width (pad).
+    return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0) - pad, p.max(axis=0) + pad]).astype(np.float32))
 
 
 def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curves,
@@ -184,16 +185,11 @@ def _set_animated(points_attr, extent_attr, frames: np.ndarray, times, animated:
     # (and static meshes) see the geometry.
     if not animated or len(frames) == 1:
         points_attr.Set(Vt.Vec3fArray.FromNumpy(frames[0]))
-        extent_attr.Set(_extent(frames[0]) if not pad else _padded_extent(frames[0], pad))
+        extent_attr.Set(_extent(frames[0], pad))
     if animated:
         for fr, tc in zip(frames, times):
             points_attr.Set(Vt.Vec3fArray.FromNumpy(fr), tc)
-            extent_attr.Set(_extent(fr) if not pad else _padded_extent(fr, pad), tc)
-
-
-def _padded_extent(p: np.ndarray, pad: float) -> Vt.Vec3fArray:
-    # Curves' extent includes their width.
-    return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0) - pad, p.max(axis=0) + pad]).astype(np.float32))
+            extent_attr.Set(_extent(fr, pad), tc)
 
 
 def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,

@@ -178,7 +178,7 @@ def test_face_rig_contact_separates_lips_driven_into_each_other():
     mesh = default_face(3000)
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
-    skin = m.components[m.face_indices[m.face_offsets[:-1]]] == m.components[rig.metadata["seam_upper"][0]]
+    skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
     out = rig.pose_expression("surprise")
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, out, faces=skin).sum()

@@ -234,7 +234,7 @@ def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces
     rig = request.getfixturevalue(which)
     m = rig.mesh
-    skin = m.components[m.face_indices[m.face_offsets[:-1]]] == m.components[rig.metadata["seam_upper"][0]]
+    skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
     rest = self_intersecting_faces(m, faces=skin)
     bad = {}
     for name in rig.expressions:
