@@ -304,17 +304,20 @@ class LipContact:
         n = len(P)
         zone = None                      # the first pass tests every point
         moved = np.zeros(n, dtype=bool)
-        edges = False
+        edges, points = False, True
         for it in range(self.iterations):
             # Edges join once the points are out (or half the passes are spent):
             # an edge through a face usually has an end inside, which the point
             # test pushes out along a better direction.
             edges = edges or it >= self.iterations // 2
-            acc, weight, found = self._pass(P, zone, edges)
+            acc, weight, found = self._pass(P, zone, edges, points)
+            points = True
             if not found:
                 if edges or zone is None:
                     break
-                edges = True
+                # The points are out; the next pass tests only the edges near
+                # what moved (nothing moved, so the points would find nothing).
+                edges, points = True, False
                 continue
             hit = weight > 1e-9
             P[hit] += acc[hit] / weight[hit, None]
@@ -326,8 +329,9 @@ class LipContact:
         out[self._pts] = P
         return out
 
-    def _pass(self, P, zone, edges):
-        """One round of tests: summed pushes, their weights and how many were found."""
+    def _pass(self, P, zone, edges, points=True):
+        """One round of tests (points unless ``points`` is False, edges if ``edges``):
+        summed pushes, their weights and how many were found."""
         n = len(P)
         N = self._normals(P)
         acc = np.zeros((n, 3))
@@ -339,6 +343,8 @@ class LipContact:
             else:
                 tsel, qsel = np.flatnonzero(zone[p.tri].any(axis=1)), np.flatnonzero(zone[p.q])
             esel = np.flatnonzero(zone[p.edges].any(axis=1)) if edges and zone is not None else qsel[:0]
+            if not points:
+                qsel = qsel[:0]
             if not len(tsel) or not (len(qsel) or len(esel)):
                 continue
             tri = p.tri[tsel]
@@ -377,7 +383,6 @@ class LipContact:
             weight += np.bincount(at, np.r_[np.ones(len(mv)), bw.ravel()], n)
         return acc, weight, found
 
-    __call__ = apply
 
 
 def lip_flags(mesh: PolyMesh, seam_upper, seam_lower, side, reach: float, wall_reach: float,

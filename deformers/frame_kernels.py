@@ -333,6 +333,7 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
     """
     M = t.shape[1]
     G = np.empty((M, 9))
+    col = np.empty((3, 3))
     for f in range(len(framed)):
         i = framed[f]
         s = length[i] / rest_l[i]
@@ -341,7 +342,6 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
         c0, c1, c2 = cross[0, f], cross[1, f], cross[2, f]
         x0, x1, x2 = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0
         h = sqrt(abs(s * c1))
-        col = np.empty((3, 3))
         col[0, 0], col[0, 1], col[0, 2] = s * t0, s * t1, s * t2
         col[1, 0] = c0 * t0 + c1 * x0 + c2 * n0
         col[1, 1] = c0 * t1 + c1 * x1 + c2 * n1
@@ -353,27 +353,10 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
                                    + col[2, a] * rest_frame[2, b, f]) - (1.0 if a == b else 0.0)
     for i in iso:
         s = length[i] / rest_l[i]
-        a0, a1, a2 = rest_t[0, i], rest_t[1, i], rest_t[2, i]
-        b0, b1, b2 = t[0, i], t[1, i], t[2, i]
-        R = np.empty((3, 3))
-        c = a0 * b0 + a1 * b1 + a2 * b2
-        if c < -1.0 + 1e-12:
-            x = _perp(a0, a1, a2)
-            for p in range(3):
-                for q in range(3):
-                    R[p, q] = 2.0 * x[p] * x[q] - (1.0 if p == q else 0.0)
-        else:
-            w = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-            for p in range(3):
-                for q in range(3):
-                    R[p, q] = w[p] * w[q] / (1.0 + c) + (c if p == q else 0.0)
-            R[0, 1] -= w[2]
-            R[0, 2] += w[1]
-            R[1, 0] += w[2]
-            R[1, 2] -= w[0]
-            R[2, 0] -= w[1]
-            R[2, 1] += w[0]
-        for a in range(3):
-            for b in range(3):
-                G[i, 3 * b + a] = s * R[a, b] - (1.0 if a == b else 0.0)
+        # Column b of the smallest rotation t̆ → t is the turned basis vector e_b.
+        for b in range(3):
+            r = _turn(rest_t[0, i], rest_t[1, i], rest_t[2, i], t[0, i], t[1, i], t[2, i],
+                      1.0 if b == 0 else 0.0, 1.0 if b == 1 else 0.0, 1.0 if b == 2 else 0.0)
+            for a in range(3):
+                G[i, 3 * b + a] = s * r[a] - (1.0 if a == b else 0.0)
     return G

@@ -142,7 +142,6 @@ class _NetFrames:
         # Sample tangents by finite differences along each curve: central
         # inside, one-sided at open ends, wrapped on closed curves.
         rows, cols, vals = [], [], []
-        arc_of = np.zeros(M)          # rest arc length from the curve's start
         curve_arc = []                # (params, arcs) per curve for interpolation
         for k, (c, sl) in enumerate(zip(net.curves, raster.slices)):
             idx = np.arange(sl.start, sl.stop)
@@ -158,7 +157,6 @@ class _NetFrames:
             vals += [h, -h]
             chord = np.linalg.norm(np.diff(samples[idx], axis=0), axis=1)
             arc = np.concatenate([[0.0], np.cumsum(chord)])
-            arc_of[idx] = arc
             par = raster.param[idx]
             if c.closed:
                 total = arc[-1] + np.linalg.norm(samples[idx[0]] - samples[idx[-1]])
@@ -208,7 +206,7 @@ class _NetFrames:
 
         # Spans: runs of samples transported from one intersection branch
         # (and, if there is one, corrected to the next).
-        pos_order, pos_start_br, pos_span, span_start_br, span_end_br = [], [], [], [], []
+        pos_order, pos_span, span_start_br, span_end_br = [], [], [], []
         frac = []
         iso = []
         br_key = {(int(k), int(j), int(dr)): i for i, (k, j, dr) in
@@ -255,7 +253,6 @@ class _NetFrames:
                     continue
                 pos_order.append(pick)
                 pos_span.append(np.full(len(pick), span_count))
-                pos_start_br.append(sb)
                 span_start_br.append(sb)
                 span_end_br.append(eb)
                 frac.append(f)
@@ -371,17 +368,12 @@ class _NetFrames:
             flat[ids] = (gap > FLAT_CORNER) | (gap < SHARP_CORNER)
         return nxt, prv, flat
 
-    def _branches(self, C: np.ndarray):
-        """Per-branch tangent, length, corner normal (corner ``(i, next[i])``), corner
-        cross-product norm, branch normal and the paper's width, for control points ``C``."""
-        return branch_frames(np.ascontiguousarray(self.Br @ C), self.next, self.left, self.right)
-
     def _set_rest(self, X: np.ndarray, flat: np.ndarray) -> None:
         """Rest branch data: widths, and each corner's rest frame (its two branch
         vectors and its normal) inverted, for the affine cross direction."""
-        bt, bl, m, _, bn, bw = self._branches(X)
+        bt, bl, m, _, bn, bw = branch_frames(np.ascontiguousarray(self.Br @ X), self.next, self.left, self.right)
         self.rest_bl, self.rest_bw = bl, bw
-        self.rest_cross = cross_rows(bn, bt)
+        rest_cross = cross_rows(bn, bt)
         v = bt * bl[:, None]
         corner = np.stack([v, v[self.next], m], axis=-1)
         valid = ~flat
@@ -393,7 +385,7 @@ class _NetFrames:
         # a_jc the rows of corner j's inverse rest frame. The dot products are
         # fixed, so the image is two sparse combinations of v and m s a frame.
         pair_i, pair_j = np.repeat(np.arange(self.nb), 2), self.side.ravel()
-        w = 0.5 * np.einsum("pcd,pd->pc", inv[pair_j], self.rest_cross[pair_i])
+        w = 0.5 * np.einsum("pcd,pd->pc", inv[pair_j], rest_cross[pair_i])
         shape = (self.nb, self.nb)
         self.cross_from_v = sp.csr_matrix((np.concatenate([w[:, 0], w[:, 1]]),
                                            (np.tile(pair_i, 2), np.concatenate([pair_j, self.next[pair_j]]))),
@@ -517,11 +509,10 @@ class ProfileMover:
         # Rest frame columns t̆, n̆ × t̆, n̆ as (column, xyz, sample), framed samples only.
         tf = t[:, self._frames.framed]
         self._rest_frame = np.ascontiguousarray(np.stack([tf, cross_rows(n.T, tf.T).T, n]))
-        self._rest_samples = fine.samples
         self._kBt = sp.csr_matrix(binding.kappa * binding.B.T)
         self._kBt_rest = self._kBt @ fine.samples
         # Each sample's rest offset from its closest surface point.
-        self._offset = self._rest_samples - binding.B @ self.rest_points
+        self._offset = fine.samples - binding.B @ self.rest_points
         self._interp = sp.identity(fine.n_samples, format="csr") if coarse is fine else _arc_interpolation(curvenet, fine, coarse)
         self._frame_ops = self._sample_operators(self._interp)
         self._sample_ops = None
