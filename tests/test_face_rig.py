@@ -174,6 +174,15 @@ def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
     moved_parts = {int(c) for c in np.unique(rig.mesh.components[held & (d > 1e-9)])}
     still_parts = {int(c) for c in np.unique(rig.mesh.components[held & (d == 0)])}
     assert moved_parts and still_parts
+    # The lower teeth go the jaw's way (down with the chin), as one rigid body.
+    moving = held & (d > 1e-9)
+    chin = rig.metadata["landmark_vertices"]["chin"]
+    dt = (P[moving] - rig.mesh.points[moving]).mean(axis=0)
+    dc = P[chin] - rig.mesh.points[chin]
+    assert dt @ dc > 0.9 * np.linalg.norm(dt) * np.linalg.norm(dc)
+    from scipy.spatial.distance import pdist
+    idx = np.flatnonzero(moving)[::50]
+    assert np.allclose(pdist(P[idx]), pdist(rig.mesh.points[idx]), atol=1e-9 * rig.mesh.bounding_box_diagonal())
 
 
 def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):

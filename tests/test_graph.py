@@ -114,7 +114,7 @@ def test_set_recomputes_exactly_downstream():
     g.set("left.b", 5.0)
     assert g.get("join.sum") == 5.0
     assert computed(g) == {"left", "join"}      # not a, not the sibling right
-    assert g.stats()["left"]["seconds"] >= 0.0
+    assert g.stats()["left"]["seconds"] > 0.0
 
 
 def test_pull_computes_only_what_is_requested():

@@ -98,6 +98,13 @@ def test_residuals_are_small_on_consistent_data():
     p = parametrize(m, net)
     assert p.residuals["c"].shape == (p.binding.raster.n_samples,)
     assert p.residuals["c"].max() < 1e-9
+    assert np.allclose(p["c"][~p.binding.held], 2.0)
+    # Inconsistent data: the residuals are |B x − S w|, and not small.
+    net.set_weight("c", ids[0], 0.0)
+    q = parametrize(m, net)
+    Sw = q.binding.S @ net.weight_matrix(["c"])[:, 0]
+    np.testing.assert_allclose(q.residuals["c"], abs(q.binding.B @ q["c"] - Sw), atol=1e-15)
+    assert q.residuals["c"].max() > 1e-6
 
 
 def test_face_maps_stay_near_their_range_on_ict(ict_mesh, ict_landmarks):

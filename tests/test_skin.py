@@ -198,6 +198,7 @@ def test_hinge_keeps_axis_points_fixed():
     off = pivot + np.cross(axis, [1.0, 0, 0])
     moved = (rotation_about(axis, pivot, 0.7) @ np.r_[off, 1.0])[:3]
     assert np.linalg.norm(moved - off) > 0.1
+    np.testing.assert_allclose(posed, rotation_about(axis, pivot, 0.7) @ rest, atol=1e-14)
 
 
 def test_rotation_about_is_right_handed():

@@ -50,6 +50,10 @@ def test_knots_frozen_at_rest():
     s = np.linspace(0, 4, 33)
     # Same stencil ⇒ an affine map of the controls maps the curve the same way.
     assert abs(c.evaluate(posed, s) - (c.evaluate(P, s) * 3.0 + 1.0)).max() < 1e-12
+    # ... and the curve is linear in its controls, which only frozen knots give
+    # (centripetal knots recomputed from the pose would not be).
+    D = np.random.default_rng(4).normal(size=(5, 3))
+    assert abs(c.evaluate(P + D, s) - c.evaluate(P, s) - c.evaluate(D, s)).max() < 1e-12
 
 
 def test_two_point_curve_is_a_segment():
