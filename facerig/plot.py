@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import LinearSegmentedColormap
+# Figures made directly, not through pyplot: drawing a PNG needs no GUI
+# backend, and importing facerig leaves the user's backend alone.
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
-
-from .mesh import PolyMesh  # noqa: E402
+from .mesh import PolyMesh
 
 #: White → red, as the talk's Figure 2.
 WHITE_RED = LinearSegmentedColormap.from_list("white_red", ["#ffffff", "#ff9a8a", "#d7261e", "#7f0000"])
@@ -152,11 +151,10 @@ def draw_curvenet(ax, curvenet, R, control_points=None, map_name=None, linewidth
 
 
 def save_figure(fig, path) -> None:
-    """Save a figure to PNG atomically, then close it."""
+    """Save a figure to PNG atomically."""
     from .io import atomic_path
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=fig.dpi, format="png")
-    plt.close(fig)
 
 
 def plot_map(mesh: PolyMesh, values, path, curvenet=None, map_name=None, title=None,
@@ -189,7 +187,8 @@ def plot_map(mesh: PolyMesh, values, path, curvenet=None, map_name=None, title=N
     >>> plot_map(m, [0, 1, 1, 0], p); p.stat().st_size > 0
     True
     """
-    fig, ax = plt.subplots(figsize=(size, size), dpi=120)
+    fig = Figure(figsize=(size, size), dpi=120)
+    ax = fig.subplots()
     R = draw_mesh(ax, mesh, vertex_values=values, vmin=vmin, vmax=vmax, view=view, mask=crop)
     if curvenet is not None:
         draw_curvenet(ax, curvenet, R, map_name=map_name)
@@ -219,8 +218,8 @@ def plot_maps(mesh: PolyMesh, maps: dict, path, curvenet=None, view="front", cro
     """
     names = list(maps)
     rows = 2 if curvenet is not None else 1
-    fig, axes = plt.subplots(rows, len(names), figsize=(size * len(names), size * rows),
-                             dpi=110, squeeze=False)
+    fig = Figure(figsize=(size * len(names), size * rows), dpi=110)
+    axes = fig.subplots(rows, len(names), squeeze=False)
     for k, name in enumerate(names):
         vals = np.asarray(maps[name])
         lo, hi = float(vals.min()), float(vals.max())
@@ -275,7 +274,8 @@ def plot_poses(mesh: PolyMesh, poses: dict, path, view="front", columns=None, cr
     names = list(poses)
     cols = columns or min(len(names), 5)
     rows = int(np.ceil(len(names) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(size * cols, size * rows), dpi=110, squeeze=False)
+    fig = Figure(figsize=(size * cols, size * rows), dpi=110)
+    axes = fig.subplots(rows, cols, squeeze=False)
     disp = {n: np.linalg.norm(np.asarray(p) - mesh.points, axis=1) for n, p in poses.items()}
     hi = max([float(d.max()) for d in disp.values()] + [1e-12])
     for ax in axes.ravel():
