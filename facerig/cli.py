@@ -51,15 +51,15 @@ def cmd_demo(args) -> int:
         nets.append(rig.curve_polylines())
         _progress(f"      {i + 1}/{len(names)} {name}")
     _progress("[4/5] writing expressions.usda and one OBJ per expression")
+    maps = dict(rig.parametrization)
     write_animation(out / "expressions.usda", rig.mesh, [poses[n] for n in names],
-                    primvars=dict(rig.parametrization), curves=nets)
+                    primvars=maps, curves=nets)
     from .io import write_mesh
     for name in names:
         write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
     rig.save(out / "face.rig.json")
     _progress("[5/5] rendering expressions.png, maps.png and one map_<name>.png per map")
     crop = rig.face_region()
-    maps = dict(rig.parametrization)
     plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
     plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop)
     for name, values in maps.items():

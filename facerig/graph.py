@@ -115,7 +115,8 @@ def register_port_type(port_type: PortType) -> PortType:
     return port_type
 
 
-def _is_real(v: Any) -> bool:
+def is_real_number(v: Any) -> bool:
+    """A Python or NumPy int or float, not a bool."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
@@ -132,7 +133,7 @@ def _is_array(v: Any, ndim: int | None = None, tail: tuple[int, ...] = ()) -> bo
 
 for _t in (
     PortType("any", lambda v: True, "anything"),
-    PortType("float", _is_real, "a real number", float),
+    PortType("float", is_real_number, "a real number", float),
     PortType("int", lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool), "an integer", int),
     PortType("bool", lambda v: isinstance(v, (bool, np.bool_)), "a bool", bool),
     PortType("str", lambda v: isinstance(v, str), "a string"),

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .errors import FormatError, RigError
-from .graph import Node, Port, PortType, register_node, register_port_type
+from .graph import Node, Port, PortType, is_real_number, register_node, register_port_type
 
 BASES = ("constant", "linear", "catmull_rom", "monotone_cubic", "smooth")
 _CODE = {b: i for i, b in enumerate(BASES)}
@@ -69,8 +69,7 @@ class RemapSpline:
                 raise RigError(f"remap key {i} must be (position, value, basis), got {key!r}")
             position, value, basis = key
             for field, x in (("position", position), ("value", value)):
-                if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)) \
-                        or not np.isfinite(x):
+                if not is_real_number(x) or not np.isfinite(x):
                     raise RigError(f"remap key {i}: {field} must be a finite number, got {x!r}")
             if not isinstance(basis, str) or basis not in _CODE:
                 raise RigError(f"remap key {i}: unknown basis {basis!r}; valid: {', '.join(BASES)}")

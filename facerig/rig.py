@@ -23,14 +23,10 @@ from typing import Any
 import numpy as np
 
 from .errors import FormatError, GraphError, RigError
-from .graph import Graph, read_document, write_document
+from .graph import Graph, is_real_number, read_document, write_document
 
 FORMAT = "facerig.rig"
 VERSION = 1
-
-
-def _real(x: Any) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -74,7 +70,7 @@ class Control:
             raise RigError(f"control name must be a non-empty string, got {self.name!r}")
         for field in ("default", "min", "max"):
             x = getattr(self, field)
-            if not _real(x) or not math.isfinite(x):
+            if not is_real_number(x) or not math.isfinite(x):
                 raise RigError(f"control {self.name!r}: {field} must be a finite number, got {x!r}")
             object.__setattr__(self, field, float(x))  # frozen: normalise once here
         if self.min > self.max:
@@ -90,7 +86,7 @@ class Control:
         RigError
             For a non-number, NaN, or (without clamping) an out-of-range value.
         """
-        if not _real(value) or math.isnan(value):
+        if not is_real_number(value) or math.isnan(value):
             raise RigError(f"control {self.name!r}: value must be a number, got {value!r}")
         value = float(value)
         if self.min <= value <= self.max:

@@ -298,8 +298,8 @@ class FaceRig(Rig):
     def parametrization(self) -> Parametrization:
         """The four maps on the mesh, from the graph's parametrization node."""
         maps = {m: self.graph.get(f"parametrize.{m}") for m in MAPS}
-        W = self.curvenet.weight_matrix(MAPS)
-        Sw = self.binding.S @ W
+        # The net's weights as the graph already solved them (no second auto-smooth solve).
+        Sw = self.binding.S @ np.stack([self.graph.get(f"net_maps.{m}") for m in MAPS], 1)
         X = np.stack([maps[m] for m in MAPS], 1)
         res = np.abs(self.binding.B @ X - Sw)
         return Parametrization(maps, list(self.binding.unreached),
