@@ -58,6 +58,7 @@ class CatmullRom:
         self.closed = closed
         self.n = n
         self.rest = P
+        self._arcs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         seg = np.linalg.norm(np.roll(P, -1, axis=0) - P, axis=1)
         if not closed:
             seg = seg[:-1]
@@ -153,9 +154,7 @@ class CatmullRom:
         -------
         (count,) array of parameters
         """
-        fine = np.linspace(0.0, self.n_segments, self.n_segments * refine + 1)
-        pts = self.evaluate(self.rest, fine)
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        fine, arc = self._rest_arc(refine)
         if self.closed:
             targets = np.arange(count) * (arc[-1] / count)
         else:
@@ -164,6 +163,13 @@ class CatmullRom:
 
     def length(self, refine: int = 16) -> float:
         """Arc length of the rest curve (polyline of ``refine`` steps a segment)."""
-        fine = np.linspace(0.0, self.n_segments, self.n_segments * refine + 1)
-        pts = self.evaluate(self.rest, fine)
-        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        return float(self._rest_arc(refine)[1][-1])
+
+    def _rest_arc(self, refine: int) -> tuple[np.ndarray, np.ndarray]:
+        """Parameters of the rest curve refined ``refine`` steps a segment, and the
+        polyline's arc length at each (kept: rasterizing asks for both)."""
+        if refine not in self._arcs:
+            fine = np.linspace(0.0, self.n_segments, self.n_segments * refine + 1)
+            pts = self.evaluate(self.rest, fine)
+            self._arcs[refine] = fine, np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        return self._arcs[refine]
