@@ -373,7 +373,7 @@ class FaceRig(Rig):
 
     def to_json(self, arrays):
         data = super().to_json(arrays)
-        arrays["mesh_points"] = np.asarray(self.mesh.points)
+        # The mesh's points are the base rig's rest_points: stored once.
         arrays["mesh_face_counts"] = np.asarray(self.mesh.face_counts)
         arrays["mesh_face_indices"] = np.asarray(self.mesh.face_indices)
         data["face_rig"] = {"curvenet": self.curvenet.to_json(), "frame": self.frame.to_json(),
@@ -384,7 +384,7 @@ class FaceRig(Rig):
     def from_json(cls, data, arrays, context=None):
         try:
             fr = data["face_rig"]
-            mesh = PolyMesh(arrays["mesh_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
+            mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
             net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
             frame = MouthFrame.from_json(fr["frame"])
             kappa, density = float(fr["kappa"]), float(fr["density"])
