@@ -436,9 +436,7 @@ def lip_flags(mesh: PolyMesh, seam_upper, seam_lower, side, reach: float, wall_r
     side = np.asarray(side, dtype=np.float64)
     if side.shape != (n,):
         raise RigError(f"side must have one value per point ({n}), got shape {side.shape}")
-    e = mesh.edges
-    w = np.linalg.norm(mesh.points[e[:, 0]] - mesh.points[e[:, 1]], axis=1)
-    G = sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    G = mesh.edge_graph
     far = max(reach, wall_reach)
     d, _, src = dijkstra(G, indices=np.unique(np.r_[up, lo]), min_only=True, limit=1.01 * far,
                          return_predecessors=True)

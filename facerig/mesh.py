@@ -311,6 +311,23 @@ class PolyMesh:
         return labels
 
     @cached_property
+    def edge_graph(self) -> sp.csr_matrix:
+        """(N, N) symmetric sparse matrix of edge lengths, for shortest paths on the surface.
+
+        Geometry, not topology: :meth:`with_points` does not share it.
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [3, 0, 0], [0, 4, 0]], [3], [0, 1, 2])
+        >>> m.edge_graph.toarray()[1].tolist()
+        [3.0, 0.0, 5.0]
+        """
+        e = self.edges
+        w = np.linalg.norm(self._points[e[:, 0]] - self._points[e[:, 1]], axis=1)
+        n = self.n_points
+        return sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+
+    @cached_property
     def face_components(self) -> np.ndarray:
         """(F,) connected-component label of each face (that of its first corner)."""
         return self.components[self._indices[self.face_offsets[:-1]]]

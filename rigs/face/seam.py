@@ -84,15 +84,6 @@ def landmark_vertices(mesh: PolyMesh, landmarks: dict, names=SEAM_LANDMARKS,
     return out
 
 
-def _edge_graph(mesh: PolyMesh) -> sp.csr_matrix:
-    e = mesh.edges
-    w = np.linalg.norm(mesh.points[e[:, 0]] - mesh.points[e[:, 1]], axis=1)
-    n = mesh.n_points
-    return sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]),
-                                                   np.concatenate([e[:, 1], e[:, 0]]))),
-                         shape=(n, n)).tocsr()
-
-
 def _path(G: sp.csr_matrix, a: int, b: int, what: str) -> np.ndarray:
     dist, pred = dijkstra(G, indices=a, return_predecessors=True)
     if not np.isfinite(dist[b]):
@@ -125,7 +116,7 @@ def find_lip_seam(mesh: PolyMesh, landmarks: dict) -> LipSeam:
     (True, True)
     """
     v = landmark_vertices(mesh, landmarks)
-    G = _edge_graph(mesh)
+    G = mesh.edge_graph
     r, l, uc, lc = (v[k] for k in SEAM_LANDMARKS)
     upper = np.concatenate([_path(G, r, uc, "right corner and upper lip centre")[:-1],
                             _path(G, uc, l, "upper lip centre and left corner")])

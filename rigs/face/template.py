@@ -31,7 +31,7 @@ from facerig.curvenet import Curvenet
 from facerig.errors import RigError
 from facerig.mesh import PolyMesh
 
-from .seam import LipSeam, _edge_graph, landmark_vertices
+from .seam import LipSeam, landmark_vertices
 
 MAPS = ("u", "v", "radial", "depth")
 #: Seam fractions (−1 right corner … 1 left corner) where spokes start.
@@ -163,7 +163,7 @@ def _mouth_bag(mesh: PolyMesh, frame: MouthFrame, seam: LipSeam, component: int)
     allowed[seam.upper] = True
     allowed[seam.lower] = True
     mask = sp.diags(allowed.astype(float))
-    G = (mask @ _edge_graph(mesh) @ mask).tocsr()
+    G = (mask @ mesh.edge_graph @ mask).tocsr()
     G.eliminate_zeros()
     dist = dijkstra(G, indices=[seam.upper[len(seam.upper) // 2]], limit=np.inf)[0]
     bag = np.isfinite(dist) & region & (comps == component)
