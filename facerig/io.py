@@ -2,9 +2,9 @@
 
 Reading: PLY through pymeshlab, checked against the file's own point, face
 and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
-file's corner order) cross-checked against pymeshlab's points; OFF by numpy
-alone, since pymeshlab's OFF loader scrambles polygons of five or more
-corners; USD (``.usda``, ``.usdc``, ``.usd``) through ``pxr``
+file's corner order; the tests hold it to pymeshlab's reading of real
+assets); OFF by numpy alone, since pymeshlab's OFF loader scrambles polygons
+of five or more corners; USD (``.usda``, ``.usdc``, ``.usd``) through ``pxr``
 (:mod:`facerig.usd`). pymeshlab is never left to drop or merge points
 silently: unused and coincident points are kept, in the file's order.
 
@@ -527,10 +527,11 @@ def _numbers(blob: bytes, dtype) -> np.ndarray | None:
 
 
 def _read_obj(path: Path) -> PolyMesh:
-    """Scan an OBJ in numpy, then cross-check with pymeshlab.
+    """Scan an OBJ in numpy.
 
-    pymeshlab alone silently drops points with non-finite coordinates and
-    faces naming missing points; the scan finds them and names the line.
+    pymeshlab silently drops points with non-finite coordinates and faces
+    naming missing points; the scan finds them and names the line, and
+    reads the file once.
     """
     data = path.read_bytes()
     vrows = _V_LINE.findall(data)
@@ -542,18 +543,6 @@ def _read_obj(path: Path) -> PolyMesh:
         line, text = _line_of(data, _V_LINE, int(np.flatnonzero(bad)[0]))
         raise MeshError(f"{path}, line {line}: non-finite coordinate in {text!r}")
     counts, indices = _obj_faces(path, data, _F_LINE.findall(data), len(points))
-
-    ms = _load_pymeshlab(path)
-    m = ms.current_mesh()
-    # pymeshlab keeps unused and coincident points, in the file's order, so
-    # any difference means the two readers disagree about the file. Faces
-    # come from the scan, in the file's corner order: pymeshlab drops some
-    # degenerate faces and its polygonal_face_list() fails on them.
-    if m.vertex_number() != len(points):
-        raise MeshError(f"{path}: {len(points)} 'v' lines but pymeshlab read {m.vertex_number()} points")
-    scale = float(np.abs(points).max(initial=0.0))
-    if not np.allclose(m.vertex_matrix(), points, rtol=1e-12, atol=1e-12 * scale):
-        raise MeshError(f"{path}: pymeshlab read the points in another order or with other values")
     return PolyMesh(points, counts, indices)
 
 

@@ -455,6 +455,21 @@ def test_obj_vertex_order_matches_file():
     assert np.array_equal(m.points[:3], np.array([ln.split()[1:4] for ln in first], dtype=float))
 
 
+def test_obj_scan_agrees_with_pymeshlab_on_assets():
+    # pymeshlab as the reference reader: it keeps unused and coincident points
+    # in the file's order, so the points must match one for one.
+    import pymeshlab
+    for parts in (("ict_facekit", "generic_neutral_mesh.obj"), ("makehuman_base", "base.obj"),
+                  ("mediapipe_canonical", "canonical_face_model.obj")):
+        path = asset(*parts)
+        ms = pymeshlab.MeshSet()
+        ms.load_new_mesh(str(path))
+        ref = ms.current_mesh()
+        m = io.read_mesh(path)
+        assert m.n_points == ref.vertex_number(), path
+        np.testing.assert_allclose(m.points, ref.vertex_matrix(), rtol=1e-12, atol=1e-9)
+
+
 @pytest.mark.parametrize("ext", [".obj", ".ply", ".off", ".usdc"])
 def test_asset_round_trip(tmp_path, ext):
     m = io.read_mesh(asset("ict_facekit", "generic_neutral_mesh.obj"))
