@@ -1,15 +1,12 @@
-"""Deformers: linear blend skinning and the Profile Mover, each with its graph nodes.
+"""Deformers: linear blend skinning, the Profile Mover and lip contact, each with its graph nodes.
 
 Importing this package registers the node types (``JawNode``, ``SkinNode``,
-``ProfileMoverNode``) so saved graphs that use them load.
+``ProfileMoverNode``, ``LipContactNode``) so saved graphs that use them load.
 """
 
+from .contact import LipContact, LipContactNode, lip_flags
 from .profile_mover import ProfileMover, ProfileMoverNode
 from .skin import JawDriver, JawNode, LinearBlendSkin, Skeleton, SkinNode, SkinWeights, skin, write_usdskel
 
 __all__ = ["ProfileMover", "ProfileMoverNode", "JawDriver", "JawNode", "LinearBlendSkin", "Skeleton",
-           "SkinNode", "SkinWeights", "skin", "write_usdskel"]
-
-from .contact import LipContact, LipContactNode, lip_flags  # noqa: E402
-
-__all__ += ["LipContact", "LipContactNode", "lip_flags"]
+           "SkinNode", "SkinWeights", "skin", "write_usdskel", "LipContact", "LipContactNode", "lip_flags"]

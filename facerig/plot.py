@@ -101,11 +101,12 @@ def draw_mesh(ax, mesh: PolyMesh, points=None, face_values=None, vertex_values=N
     zr = max(float(np.ptp(z)), 1e-300) if len(z) else 1.0
     shade *= 0.45 + 0.55 * (z - (z.min() if len(z) else 0.0)) / zr
     rgb = rgb * shade[:, None]
-    order = np.argsort(P[:, :, 2].mean(axis=1))
+    order = np.argsort(z)
     pc = PolyCollection(P[order][:, :, :2], facecolors=rgb[order], edgecolors="none",
                         antialiased=False)
     ax.add_collection(pc)
-    lo, hi = Y[np.unique(tri)].min(axis=0), Y[np.unique(tri)].max(axis=0)
+    drawn = Y[np.unique(tri)]
+    lo, hi = drawn.min(axis=0), drawn.max(axis=0)
     pad = 0.03 * (hi - lo).max()
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
