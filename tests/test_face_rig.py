@@ -231,14 +231,12 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-@pytest.mark.xfail(strict=True, reason="the lip-contact node (deformers.contact) pushes lips pressed or slid "
-                   "into each other, and a lip's inner wall pushed through its skin, back out, but not skin the "
-                   "pose folds onto itself within one lip, nor the mouth corners, where the two lips are one body "
-                   "and are not tested (ICT's lips already pass through each other there at rest). Left: built-in "
-                   "face ah 18 (folds of the lower lip's inner wall), jaw_left/right 12; ICT smile 80, ee 50, "
-                   "lip_press 20, jaw_left/right 19, sneer 13, oo 8, funnel/ah/snarl/surprise 2 faces (without "
-                   "the node: built-in ah 52, surprise 36; ICT smile 168, lip_press 156, funnel 70)")
-@pytest.mark.parametrize("which", ["face", "ict_rig"])
+_ICT_FOLDS = pytest.mark.xfail(strict=True, reason="ICT: smile 20, oo 14, sneer 13, jaw_left/right 12, ee 8, "
+                               "lip_press 32, ah/funnel/snarl/surprise 2 new faces, most touching the faces "
+                               "that already intersect at rest at the mouth corners")
+
+
+@pytest.mark.parametrize("which", ["face", pytest.param("ict_rig", marks=_ICT_FOLDS)])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces
     rig = request.getfixturevalue(which)
@@ -286,5 +284,5 @@ def test_rig_without_contact_ends_at_the_gated_mover(face):
     # The same graph up to the contact node: equal where contact does nothing,
     # different where it pushes lips apart.
     assert np.array_equal(bare.pose_expression("smile"), face.pose_expression("smile"))
-    assert not np.array_equal(bare.pose_expression("surprise"), face.pose_expression("surprise"))
+    assert not np.array_equal(bare.pose(funnel=1.0), face.pose(funnel=1.0))
     assert "contact" not in bare.transfer(bare.mesh.points + 1.0).graph.nodes

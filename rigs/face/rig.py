@@ -72,6 +72,7 @@ NET_REMAPS = {
     "jaw_weight": ("v", [(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]),
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
+    "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
@@ -148,7 +149,11 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     ex, ey, ez = np.eye(3)
     # Lip controls move the lips, not the back of the mouth: they fade with depth.
     reach = w["lip_reach"] * w["surface"]
-    L, R = w["side_l"] * reach, w["side_r"] * reach
+    # The corner controls fade out by the anchor, not the extent: radial is
+    # compressed at the corners (the borders meet the seam there), and a corner
+    # pulled as far as the extent lies from it would fold the skin between.
+    corner = w["corner_reach"] * w["surface"]
+    L, R = w["side_l"] * corner, w["side_r"] * corner
     U, D = w["upper"] * reach, (1 - w["upper"]) * reach
     press = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
@@ -180,8 +185,9 @@ class MouthPoser(Node):
     """Poses the curvenet: lip offsets weighted by remapped maps, then jaw skinning.
 
     Inputs: the jaw ``transforms`` (root, jaw), the remapped per-point weights
-    (``jaw_weight``, ``jaw_reach``, ``lip_reach``, ``side_l``, ``side_r``,
-    ``upper``) and one float per lip control. Output ``control_points``.
+    (``jaw_weight``, ``jaw_reach``, ``lip_reach``, ``corner_reach``,
+    ``side_l``, ``side_r``, ``upper``, ``surface``) and one float per lip
+    control. Output ``control_points``.
     """
 
     inputs = {"transforms": Port("transforms"),

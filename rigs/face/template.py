@@ -36,6 +36,8 @@ from .seam import LipSeam, landmark_vertices
 MAPS = ("u", "v", "radial", "depth")
 #: Seam fractions (−1 right corner … 1 left corner) where spokes start.
 SPOKE_FRACTIONS = (-0.5, 0.0, 0.5)
+#: Seam fractions (from the centre, 1 at the corners) within which ``v`` is hand-set.
+V_HELD = 0.4
 
 
 @dataclass(frozen=True)
@@ -411,13 +413,18 @@ def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, bac
     for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
         for pid, t in zip(ids, ts):
             net.set_weight("u", pid, 0.5 + 0.5 * np.cos(t))
-    # v: 1 on the upper lip, 0 on the lower, ½ at the corners.
+    # v: 1 on the upper lip, 0 on the lower, ½ at the corners. Only the middle
+    # of the seam is held: toward the corners v is auto-smooth, so the lips
+    # blend into one body over the outer part of the seam. Held all the way, v
+    # would jump from ½ to 1 within an edge of the corner, and any control
+    # weighted by it (the jaw) would shear the corner there and fold it.
     net.set_weight("v", r, 0.5)
     net.set_weight("v", l, 0.5)
-    for pid in seam_u[1:-1]:
-        net.set_weight("v", pid, 1.0)
-    for pid in seam_l[1:-1]:
-        net.set_weight("v", pid, 0.0)
+    for seam, value in ((seam_u, 1.0), (seam_l, 0.0)):
+        n = len(seam) - 1
+        for k in range(1, n):
+            if abs(2 * k / n - 1) <= V_HELD:
+                net.set_weight("v", seam[k], value)
     for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
         for pid, t in zip(ids, ts):
             if abs(np.sin(t)) > 0.5:
