@@ -231,7 +231,7 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-_ICT_FOLDS = pytest.mark.xfail(strict=True, reason="ICT: smile 20, oo 14, sneer 13, jaw_left/right 12, ee 8, "
+_ICT_FOLDS = pytest.mark.xfail(strict=True, reason="ICT: smile 20, oo 14, jaw_left/right 12, ee 8, sneer 1, "
                                "lip_press 32, ah/funnel/snarl/surprise 2 new faces, most touching the faces "
                                "that already intersect at rest at the mouth corners")
 

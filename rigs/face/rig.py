@@ -155,6 +155,7 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     corner = w["corner_reach"] * w["surface"]
     L, R = w["side_l"] * corner, w["side_r"] * corner
     U, D = w["upper"] * reach, (1 - w["upper"]) * reach
+    Uc, Dc = w["upper"] * corner, (1 - w["upper"]) * corner
     press = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
     return {
@@ -168,10 +169,11 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         "pucker": vec(reach, 0.45 * ez) - 0.45 * reach[:, None] * q[:, 0:1] * ex
         - 0.2 * reach[:, None] * q[:, 1:2] * ey,
         "funnel": vec(reach, 0.3 * ez) - 0.25 * reach[:, None] * q[:, 0:1] * ex + vec(U - D, 0.25 * ey),
-        "upper_lip_raise_l": vec(U * w["side_l"], [0.0, 0.35, 0.05]),
-        "upper_lip_raise_r": vec(U * w["side_r"], [0.0, 0.35, 0.05]),
-        "lower_lip_depress_l": vec(D * w["side_l"], [0.0, -0.35, 0.03]),
-        "lower_lip_depress_r": vec(D * w["side_r"], [0.0, -0.35, 0.03]),
+        # Raising or depressing one side lifts the corner region too: wide reach.
+        "upper_lip_raise_l": vec(Uc * w["side_l"], [0.0, 0.35, 0.05]),
+        "upper_lip_raise_r": vec(Uc * w["side_r"], [0.0, 0.35, 0.05]),
+        "lower_lip_depress_l": vec(Dc * w["side_l"], [0.0, -0.35, 0.03]),
+        "lower_lip_depress_r": vec(Dc * w["side_r"], [0.0, -0.35, 0.03]),
         # Pressed lips thin toward their contact line, which stays put (the lips
         # touch at rest: moving the seam would drive one through the other),
         # and go back a little; the bump is 0 on the seam and at the extent.
