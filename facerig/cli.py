@@ -75,7 +75,7 @@ def cmd_build(args) -> int:
     from .io import read_mesh
     mesh = read_mesh(args.mesh)
     _progress(f"building the rig on {args.mesh} ({mesh.n_points} points, {mesh.n_faces} faces)")
-    rig = build(mesh, args.landmarks, contact=not args.no_contact)
+    rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle)
     rig.save(args.out)
     _progress(f"wrote {args.out}")
     return 0
@@ -151,6 +151,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="rig file to write (JSON + .npz)")
     b.add_argument("--no-contact", action="store_true",
                    help="leave out the lip-contact node (faster posing; lips may pass through each other)")
+    b.add_argument("--no-untangle", action="store_true",
+                   help="leave out the untangle node (faster posing; skin may fold through itself)")
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")

@@ -63,7 +63,7 @@ def test_errors_are_one_line_without_traceback(demo, tmp_path):
     assert not (tmp_path / "x.obj").exists()
 
 
-def test_build_without_contact(tmp_path):
+def test_build_without_contact_or_untangle(tmp_path):
     import json
     from facerig.io import write_mesh
     from rigs import default_face, default_landmarks
@@ -72,7 +72,7 @@ def test_build_without_contact(tmp_path):
     write_mesh(tmp_path / "face.obj", mesh)
     (tmp_path / "lm.json").write_text(json.dumps({"landmarks": default_landmarks(mesh)}))
     r = run("build", str(tmp_path / "face.obj"), "--landmarks", str(tmp_path / "lm.json"),
-            "--out", str(tmp_path / "bare.rig.json"), "--no-contact")
+            "--out", str(tmp_path / "bare.rig.json"), "--no-contact", "--no-untangle")
     assert r.returncode == 0, r.stderr
     rig = load(tmp_path / "bare.rig.json")
-    assert "contact" not in rig.graph.nodes and rig.output == "out.points"
+    assert not {"contact", "untangle"} & set(rig.graph.nodes) and rig.output == "out.points"

@@ -178,8 +178,8 @@ def test_face_rig_contact_separates_lips_driven_into_each_other():
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
     skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
-    out = rig.pose(funnel=1.0)
+    rig.pose(funnel=1.0)
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
-    after = self_intersecting_faces(m, out, faces=skin).sum()
+    after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
     assert before > 20 and after < 0.5 * before
-    assert rig.output == "contact.points"
+    assert ("contact.points", "untangle.posed") in rig.graph.connections and rig.output == "untangle.points"

@@ -89,7 +89,7 @@ def test_cached_pose_and_one_control_recompute(face):
     assert sum(s["computes"] for s in face.graph.stats().values()) == 0
     face.pose(smile_l=0.7)
     ran = {n for n, s in face.graph.stats().items() if s["computes"]}
-    assert ran == {"poser", "mover", "out", "contact"}
+    assert ran == {"poser", "mover", "out", "contact", "untangle"}
 
 
 def test_weight_and_remap_edits_do_not_refactorize(face):
@@ -231,12 +231,7 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-_ICT_FOLDS = pytest.mark.xfail(strict=True, reason="ICT: smile 20, oo 14, jaw_left/right 12, ee 8, sneer 1, "
-                               "lip_press 32, ah/funnel/snarl/surprise 2 new faces, most touching the faces "
-                               "that already intersect at rest at the mouth corners")
-
-
-@pytest.mark.parametrize("which", ["face", pytest.param("ict_rig", marks=_ICT_FOLDS)])
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces
     rig = request.getfixturevalue(which)
@@ -278,11 +273,14 @@ def test_load_factorizes_once(face, tmp_path):
 
 def test_rig_without_contact_ends_at_the_gated_mover(face):
     mesh = default_face(3000)
-    bare = build(mesh, default_landmarks(mesh), contact=False)
-    assert "contact" not in bare.graph.nodes and bare.output == "out.points"
+    bare = build(mesh, default_landmarks(mesh), contact=False, untangle=False)
+    assert not {"contact", "untangle"} & set(bare.graph.nodes) and bare.output == "out.points"
     assert abs(bare.pose() - bare.mesh.points).max() <= 1e-9 * bare.mesh.bounding_box_diagonal()
     # The same graph up to the contact node: equal where contact does nothing,
     # different where it pushes lips apart.
     assert np.array_equal(bare.pose_expression("smile"), face.pose_expression("smile"))
     assert not np.array_equal(bare.pose(funnel=1.0), face.pose(funnel=1.0))
-    assert "contact" not in bare.transfer(bare.mesh.points + 1.0).graph.nodes
+    assert not {"contact", "untangle"} & set(bare.transfer(bare.mesh.points + 1.0).graph.nodes)
+    # Either can go alone; the untangle node then reads the gated mover.
+    solo = build(mesh, default_landmarks(mesh), contact=False)
+    assert "contact" not in solo.graph.nodes and ("out.points", "untangle.posed") in solo.graph.connections

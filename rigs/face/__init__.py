@@ -34,7 +34,7 @@ def read_landmarks(path) -> dict:
 
 
 def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
-          contact: bool = True) -> FaceRig:
+          contact: bool = True, untangle: bool = True) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
 
     Parameters
@@ -50,6 +50,10 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         which pushes lips a pose drives into each other back out. It costs
         about as much as the Profile Mover on the ICT head: leave it out for
         the fastest interactive posing.
+    untangle : bool
+        End the graph with the untangle node (:mod:`deformers.untangle`),
+        which relaxes skin a pose folds through itself. It tests the moved
+        skin for crossings every pose (about 7 ms on the ICT head).
 
     Returns
     -------
@@ -88,7 +92,7 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     lv = landmark_vertices(opened, lm, names=LANDMARKS)
     meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),
             "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist()}
-    return assemble(opened, net, frame, meta, kappa=kappa, density=density, contact=contact)
+    return assemble(opened, net, frame, meta, kappa=kappa, density=density, contact=contact, untangle=untangle)
 
 
 __all__ = ["build", "load", "read_landmarks", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",

@@ -13,7 +13,8 @@ posed net to the surface; a remapped ``radial`` map gates the result so
 nothing beyond the anchor loop moves, and mesh parts no curve reaches
 (teeth, gums) follow the jaw rigidly or stay still. Last, a
 :class:`deformers.contact.LipContact` pushes lip skin the pose drove through
-the other lip (or a lip's inner wall through its outer skin) back out.
+the other lip (or a lip's inner wall through its outer skin) back out, and
+:class:`deformers.untangle.Untangle` relaxes skin folded through itself.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from deformers.contact import LipContact, LipContactNode, lip_flags
 from deformers.profile_mover import ProfileMover, ProfileMoverNode
 from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
+from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import FormatError, RigError
@@ -372,7 +374,7 @@ class FaceRig(Rig):
         from .template import mouth_frame
         rig = assemble(mesh, net, mouth_frame(lm), dict(self.metadata),
                        kappa=self.binding.kappa, density=self.binding.density,
-                       contact="contact" in self.graph.nodes)
+                       contact="contact" in self.graph.nodes, untangle="untangle" in self.graph.nodes)
         for name in (*NET_REMAPS, "gate"):
             rig.set_remap(name, self.remap(name))
         return rig
@@ -407,7 +409,8 @@ class FaceRig(Rig):
 
 
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
-             kappa: float | None = None, density: float = 5.0, contact: bool = True) -> FaceRig:
+             kappa: float | None = None, density: float = 5.0, contact: bool = True,
+             untangle: bool = True) -> FaceRig:
     """Wire the face rig's graph for a refit curvenet on a mesh.
 
     Parameters
@@ -422,8 +425,10 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     kappa, density
         As for :class:`facerig.Binding`.
     contact : bool
-        End with the lip-contact node (output ``contact.points``) or without
-        it (output ``out.points``).
+        Add the lip-contact node (``contact``) after the gated mover (``out``).
+    untangle : bool
+        End with the untangle node (``untangle``), which relaxes skin the
+        pose folds through itself. The output is the last node's ``points``.
 
     Returns
     -------
@@ -477,6 +482,13 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
                                         CONTACT["proximity"] * a)), "contact")
         g.connect("out.points", "contact.posed")
         output = "contact.points"
+    if untangle:
+        # Corner pulls and jaw shears can still fold the skin through itself
+        # (most of all at corners whose lips already cross at rest).
+        skin = mesh.face_components == mesh.components[metadata["seam_upper"][0]]
+        g.add(UntangleNode(Untangle(mesh, skin)), "untangle")
+        g.connect(output, "untangle.posed")
+        output = "untangle.points"
     control_inputs = {"jaw_open": ["jaw.open"], "jaw_side": ["jaw.side"], "jaw_forward": ["jaw.forward"],
                       **{c: [f"poser.{c}"] for c in LIP_CONTROLS}}
     return FaceRig(g, CONTROLS, control_inputs, output, np.asarray(mesh.points), EXPRESSIONS,

@@ -1,0 +1,257 @@
+"""Untangle: relaxes skin that a pose folds through itself.
+
+A pose that moves neighbouring skin by very different amounts (a mouth
+corner pulled far while the skin beside it stays, a lip sheared by the jaw)
+can fold the surface, one patch through another. :class:`Untangle` runs
+last. It finds the triangles that cross in the posed mesh and did not at
+rest (:func:`facerig.intersect.triangle_pairs`, on the triangles the pose
+moved), and smooths the pose's displacement on their points and one ring
+around: each round moves a point's displacement half-way to the mean of its
+neighbours' (damped Jacobi on the graph Laplacian), then tests the
+triangles it moved again, until nothing new crosses or ``iterations`` rounds
+have run. Each round changes only what still crosses, so the fix stays
+local: on the ICT face rig's library it moves points by 0.1 mouth
+half-widths at most.
+
+Skin that already crosses at rest is the sculpt's own (a mouth corner whose
+lips overlap); sliding one of those layers along the other would spread
+the crossing. Its points are tied to the other skin points within a mean
+edge of them at rest, and a tie counts as a neighbour in the smoothing
+while its ends stay within a mean edge, so layers still in contact move
+together and layers the pose pulls apart (an opening mouth) go free. A pose
+with nothing new crossing comes back unchanged, exactly: the rest pose and
+any rigid motion of it among them.
+
+Example
+-------
+A strip whose middle is pushed down through the part beyond it, folded in two:
+
+>>> import numpy as np
+>>> from facerig.mesh import PolyMesh
+>>> xs, ys = np.meshgrid(np.linspace(0, 1, 11), np.linspace(0, 1, 4))
+>>> P = np.stack([xs.ravel(), ys.ravel(), np.zeros(44)], 1)
+>>> q = [[j * 11 + i, j * 11 + i + 1, j * 11 + i + 12, j * 11 + i + 11] for j in range(3) for i in range(10)]
+>>> m = PolyMesh(P, [4] * 30, np.ravel(q))
+>>> u = Untangle(m)
+>>> bool((u.apply(m.points) == m.points).all())
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from facerig.errors import FormatError, RigError
+from facerig.graph import Node, Port, register_node
+from facerig.intersect import triangle_pairs
+from facerig.mesh import PolyMesh
+
+
+class Untangle:
+    """Local smoothing of a pose's displacement where it makes the surface cross itself.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The rest mesh.
+    faces : (F,) bool array, optional
+        The faces tested against each other (all by default): the skin, not
+        the teeth inside it.
+    rings : int
+        Rings of points the region grows by each round.
+    iterations : int
+        Rounds at most; what still crosses after them is left.
+
+    Raises
+    ------
+    RigError
+        For a ``faces`` mask of the wrong shape or non-positive settings.
+
+    Example
+    -------
+    >>> from rigs import default_face
+    >>> m = default_face(2000)
+    >>> u = Untangle(m, faces=m.face_components == 0)
+    >>> bool((u.apply(m.points + 1.0) == m.points + 1.0).all())    # a translation
+    True
+    """
+
+    def __init__(self, mesh: PolyMesh, faces=None, rings: int = 1, iterations: int = 40):
+        faces = np.ones(mesh.n_faces, dtype=bool) if faces is None else np.asarray(faces)
+        if faces.shape != (mesh.n_faces,) or faces.dtype != bool:
+            raise RigError(f"faces must be a boolean mask over the {mesh.n_faces} faces, got "
+                           f"{faces.dtype} of shape {faces.shape}")
+        for name, v in (("rings", rings), ("iterations", iterations)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise RigError(f"{name} must be a positive integer, got {v!r}")
+        self.mesh, self.faces = mesh, faces
+        self.rings, self.iterations = int(rings), int(iterations)
+        tri, tri_face = mesh.triangles
+        keep = faces[tri_face]
+        self.tri, self.tri_face = tri[keep], tri_face[keep]
+        self.rest = np.array(mesh.points, dtype=np.float64)
+        pairs = triangle_pairs(self.rest, self.tri)
+        self.rest_faces = np.zeros(mesh.n_faces, dtype=bool)
+        self.rest_faces[self.tri_face[pairs.ravel()]] = True
+        self.graph = self._graph()
+        self._tie_length = mesh.mean_edge_length()
+        self.ties = self._ties()
+
+    def _graph(self) -> sp.csr_matrix:
+        """Point adjacency over the tested faces."""
+        n = self.mesh.n_points
+        t = self.tri
+        rows = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+        cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+        A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        A = ((A + A.T) > 0).astype(np.float64)
+        A.setdiag(0.0)
+        A.eliminate_zeros()
+        return A.tocsr()
+
+    def _ties(self) -> np.ndarray:
+        """Pairs (i, j) of points of faces crossing at rest and other points within a mean edge."""
+        tangled = np.unique(self.mesh.face_indices[self.rest_faces[self.mesh.corner_face]])
+        if not len(tangled):
+            return np.zeros((0, 2), dtype=np.int64)
+        used = np.unique(self.tri)
+        near = cKDTree(self.rest[used]).query_ball_point(self.rest[tangled], r=self._tie_length)
+        a = np.repeat(tangled, [len(k) for k in near])
+        b = used[np.concatenate(near).astype(np.int64)]
+        pairs = np.unique(np.sort(np.stack([a, b], axis=1), axis=1), axis=0)
+        pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+        return pairs[~np.asarray(self.graph[pairs[:, 0], pairs[:, 1]]).ravel().astype(bool)]
+
+    def _tied(self, P) -> sp.csr_matrix:
+        """The graph with the ties still in contact (a mean edge apart at most) in ``P``."""
+        t = self.ties
+        if not len(t):
+            return self.graph
+        t = t[np.linalg.norm(P[t[:, 0]] - P[t[:, 1]], axis=1) <= self._tie_length]
+        n = self.mesh.n_points
+        T = sp.csr_matrix((np.ones(2 * len(t)), (np.r_[t[:, 0], t[:, 1]], np.r_[t[:, 1], t[:, 0]])), shape=(n, n))
+        return (self.graph + T).tocsr()
+
+    def crossing(self, points) -> np.ndarray:
+        """Faces that intersect another in ``points`` and did not at rest, or that cross one that did.
+
+        Parameters
+        ----------
+        points : (N, 3) array
+
+        Returns
+        -------
+        (F,) bool array
+        """
+        P = self._check(points)
+        moved = (P != self.rest).any(axis=1)
+        return self._new(P, moved[self.tri].any(axis=1))
+
+    def _new(self, P, active) -> np.ndarray:
+        pairs = triangle_pairs(P, self.tri, active)
+        f = self.tri_face[pairs]
+        f = f[~(self.rest_faces[f[:, 0]] & self.rest_faces[f[:, 1]])]
+        out = np.zeros(self.mesh.n_faces, dtype=bool)
+        out[f.ravel()] = True
+        return out
+
+    def _check(self, points) -> np.ndarray:
+        P = np.asarray(points, dtype=np.float64)
+        if P.shape != self.rest.shape:
+            raise RigError(f"Untangle: expected {self.rest.shape} points, got shape {P.shape}")
+        return P
+
+    def _grow(self, region: np.ndarray) -> np.ndarray:
+        for _ in range(self.rings):
+            region = region | (self.graph @ region.astype(np.float64) > 0)
+        return region
+
+    def apply(self, points) -> np.ndarray:
+        """The posed points with their new self-intersections relaxed.
+
+        Parameters
+        ----------
+        points : (N, 3) array
+            The posed mesh.
+
+        Returns
+        -------
+        (N, 3) float array
+            ``points`` itself (as a new array) where nothing new crosses.
+        """
+        P = self._check(points).copy()
+        moved = (P != self.rest).any(axis=1)
+        if not moved.any():
+            return P
+        active = moved[self.tri].any(axis=1)
+        bad = self._new(P, active)
+        if not bad.any():
+            return P
+        D = P - self.rest
+        for _ in range(self.iterations):
+            G = self._tied(P)
+            region = np.zeros(len(P), dtype=bool)
+            region[self.mesh.face_indices[bad[self.mesh.corner_face]]] = True
+            region = self._grow(region)
+            r = np.flatnonzero(region)
+            Gr = G[r]
+            # Half-way to the neighbours' mean: a full step overshoots where two
+            # layers pull each other, and oscillates instead of settling.
+            D[r] += 0.5 * (Gr @ D / np.maximum(np.asarray(Gr.sum(axis=1)), 1.0) - D[r])
+            P = self.rest + D
+            bad = self._new(P, region[self.tri].any(axis=1))
+            if not bad.any():
+                break
+        return P
+
+
+@register_node
+class UntangleNode(Node):
+    """Graph node: posed points → points with new self-intersections relaxed.
+
+    Input ``posed`` ((N, 3), required); output ``points``. Saved as its
+    settings and the tested-face mask (in the ``arrays`` sidecar); the mesh
+    comes from the load context (``{"mesh": PolyMesh}``).
+
+    Parameters
+    ----------
+    untangle : Untangle
+
+    Example
+    -------
+    >>> from rigs import default_face
+    >>> m = default_face(2000)
+    >>> node = UntangleNode(Untangle(m))
+    >>> bool((node.compute(m.points)["points"] == m.points).all())
+    True
+    """
+
+    inputs = {"posed": Port("points")}
+    outputs = {"points": Port("points")}
+
+    def __init__(self, untangle: Untangle):
+        super().__init__()
+        self.untangle = untangle
+
+    def compute(self, posed: np.ndarray) -> dict:
+        return {"points": self.untangle.apply(posed)}
+
+    def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
+        u = self.untangle
+        arrays["faces"] = u.faces.astype(np.uint8)
+        return {"faces": {"$array": "faces"}, "rings": u.rings, "iterations": u.iterations}
+
+    @classmethod
+    def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> UntangleNode:
+        """Rebuild on the load context's mesh."""
+        mesh = context.get("mesh") if isinstance(context, Mapping) else context
+        if not isinstance(mesh, PolyMesh):
+            raise FormatError("node type UntangleNode needs the mesh in the load context ({'mesh': PolyMesh})")
+        try:
+            return cls(Untangle(mesh, np.asarray(arrays["faces"]).astype(bool), data["rings"], data["iterations"]))
+        except (KeyError, TypeError, RigError) as e:
+            raise FormatError(f"node type UntangleNode: malformed saved data ({e})") from None

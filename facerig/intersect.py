@@ -1,0 +1,242 @@
+"""Triangle–triangle intersections within one mesh (compiled, numba).
+
+Two triangles of a surface intersect when an edge of one crosses the other.
+Triangles that share an edge are neighbours and never count; triangles that
+share one corner count when the edge of either opposite that corner crosses
+the other (the rule of VCG's ``SelfIntersections``, which pymeshlab's
+``compute_selection_by_self_intersections_per_face`` runs). Coplanar
+overlaps, a measure-zero case on a posed surface, are not reported.
+
+The broad phase hashes the triangles' boxes into a uniform grid of cells
+about twice a typical box, so a query costs a sort and the pairs that share
+a cell; ``active`` restricts it to pairs with at least one triangle that can
+have changed.
+
+Example
+-------
+Two triangles crossing like the links of a chain:
+
+>>> import numpy as np
+>>> P = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0.5, 0.5, -1], [0.5, 0.5, 1], [3, 3, 0]], float)
+>>> triangle_pairs(P, np.array([[0, 1, 2], [3, 4, 5]])).tolist()
+[[0, 1]]
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, inline="always")
+def _crosses(P, a, b, p0, p1, p2):
+    """Does segment P[a]P[b] cross triangle P[p0]P[p1]P[p2] (edges included, parallel excluded)?"""
+    ax, ay, az = P[a, 0], P[a, 1], P[a, 2]
+    dx, dy, dz = P[b, 0] - ax, P[b, 1] - ay, P[b, 2] - az
+    ox, oy, oz = P[p0, 0], P[p0, 1], P[p0, 2]
+    e1x, e1y, e1z = P[p1, 0] - ox, P[p1, 1] - oy, P[p1, 2] - oz
+    e2x, e2y, e2z = P[p2, 0] - ox, P[p2, 1] - oy, P[p2, 2] - oz
+    hx, hy, hz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
+    det = e1x * hx + e1y * hy + e1z * hz
+    # Relative to the three lengths, so the test does not depend on the mesh's units.
+    scale = ((dx * dx + dy * dy + dz * dz) * (e1x * e1x + e1y * e1y + e1z * e1z)
+             * (e2x * e2x + e2y * e2y + e2z * e2z)) ** 0.5
+    if abs(det) <= 1e-12 * scale:
+        return False
+    inv = 1.0 / det
+    sx, sy, sz = ax - ox, ay - oy, az - oz
+    u = inv * (sx * hx + sy * hy + sz * hz)
+    if u < 0.0 or u > 1.0:
+        return False
+    qx, qy, qz = sy * e1z - sz * e1y, sz * e1x - sx * e1z, sx * e1y - sy * e1x
+    v = inv * (dx * qx + dy * qy + dz * qz)
+    if v < 0.0 or u + v > 1.0:
+        return False
+    t = inv * (e2x * qx + e2y * qy + e2z * qz)
+    return 0.0 <= t <= 1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _apart(P, i0, i1, i2, T, j, skip):
+    """Are the corners of triangle T[j] but ``skip`` strictly on one side of the plane of P[i0] P[i1] P[i2]?"""
+    ox, oy, oz = P[i0, 0], P[i0, 1], P[i0, 2]
+    ux, uy, uz = P[i1, 0] - ox, P[i1, 1] - oy, P[i1, 2] - oz
+    vx, vy, vz = P[i2, 0] - ox, P[i2, 1] - oy, P[i2, 2] - oz
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    pos, neg = 0, 0
+    for q in range(3):
+        if q == skip:
+            continue
+        k = T[j, q]
+        d = nx * (P[k, 0] - ox) + ny * (P[k, 1] - oy) + nz * (P[k, 2] - oz)
+        if d > 0.0:
+            pos += 1
+        elif d < 0.0:
+            neg += 1
+    need = 3 if skip < 0 else 2
+    return pos == need or neg == need
+
+
+@numba.njit(cache=True)
+def _intersect(P, T, i, j):
+    a0, a1, a2 = T[i, 0], T[i, 1], T[i, 2]
+    b0, b1, b2 = T[j, 0], T[j, 1], T[j, 2]
+    shared = 0
+    sa, sb = -1, -1
+    for p in range(3):
+        for q in range(3):
+            if T[i, p] == T[j, q]:
+                shared += 1
+                sa, sb = p, q
+    if shared >= 2:
+        return False
+    # A triangle whose other corners lie strictly on one side of the other's
+    # plane meets it at most in the shared corner: most near pairs end here.
+    if _apart(P, a0, a1, a2, T, j, sb) or _apart(P, b0, b1, b2, T, i, sa):
+        return False
+    if shared == 1:
+        # Only the edges opposite the shared corner: the others meet the
+        # other triangle at that corner.
+        return (_crosses(P, T[i, (sa + 1) % 3], T[i, (sa + 2) % 3], b0, b1, b2)
+                or _crosses(P, T[j, (sb + 1) % 3], T[j, (sb + 2) % 3], a0, a1, a2))
+    return (_crosses(P, a0, a1, b0, b1, b2) or _crosses(P, a1, a2, b0, b1, b2)
+            or _crosses(P, a2, a0, b0, b1, b2) or _crosses(P, b0, b1, a0, a1, a2)
+            or _crosses(P, b1, b2, a0, a1, a2) or _crosses(P, b2, b0, a0, a1, a2))
+
+
+@numba.njit(cache=True)
+def _boxes(P, T):
+    n = len(T)
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    size = 0.0
+    for t in range(n):
+        for k in range(3):
+            a, b, c = P[T[t, 0], k], P[T[t, 1], k], P[T[t, 2], k]
+            lo[t, k] = min(a, b, c)
+            hi[t, k] = max(a, b, c)
+        size += max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
+    return lo, hi, size / max(n, 1)
+
+
+@numba.njit(cache=True)
+def _grid_pairs(P, T, active, lo, hi, h):
+    n = len(T)
+    o0, o1, o2 = lo[:, 0].min(), lo[:, 1].min(), lo[:, 2].min()
+    clo = np.empty((n, 3), dtype=np.int64)
+    chi = np.empty((n, 3), dtype=np.int64)
+    for t in range(n):
+        for k, o in ((0, o0), (1, o1), (2, o2)):
+            clo[t, k] = int((lo[t, k] - o) / h)
+            chi[t, k] = int((hi[t, k] - o) / h)
+    d1 = chi[:, 1].max() + 1
+    d2 = chi[:, 2].max() + 1
+    count = 0
+    for t in range(n):
+        count += (chi[t, 0] - clo[t, 0] + 1) * (chi[t, 1] - clo[t, 1] + 1) * (chi[t, 2] - clo[t, 2] + 1)
+    keys = np.empty(count, dtype=np.int64)
+    owner = np.empty(count, dtype=np.int64)
+    k = 0
+    for t in range(n):
+        for x in range(clo[t, 0], chi[t, 0] + 1):
+            for y in range(clo[t, 1], chi[t, 1] + 1):
+                for z in range(clo[t, 2], chi[t, 2] + 1):
+                    keys[k] = (x * d1 + y) * d2 + z
+                    owner[k] = t
+                    k += 1
+    cells = (chi[:, 0].max() + 1) * d1 * d2
+    if cells <= 8 * count:
+        # A counting sort by cell: linear in the entries and the cells.
+        start = np.zeros(cells + 1, dtype=np.int64)
+        for e in range(count):
+            start[keys[e] + 1] += 1
+        for c in range(cells):
+            start[c + 1] += start[c]
+        sk = np.empty(count, dtype=np.int64)
+        so = np.empty(count, dtype=np.int64)
+        for e in range(count):
+            c = keys[e]
+            sk[start[c]] = c
+            so[start[c]] = owner[e]
+            start[c] += 1
+        keys, owner = sk, so
+    else:
+        order = np.argsort(keys, kind="mergesort")
+        keys, owner = keys[order], owner[order]
+    # The entries' boxes in cell order, so the pair loop reads memory in sequence.
+    elo, ehi, eact = lo[owner], hi[owner], active[owner]
+    out = []
+    g = 0
+    m = len(keys)
+    while g < m:
+        e = g
+        any_active = False
+        while e < m and keys[e] == keys[g]:
+            any_active |= eact[e]
+            e += 1
+        if any_active:
+            for a in range(g, e):
+                for b in range(a + 1, e):
+                    if not (eact[a] or eact[b]):
+                        continue
+                    if (elo[b, 0] > ehi[a, 0] or elo[a, 0] > ehi[b, 0] or elo[b, 1] > ehi[a, 1]
+                            or elo[a, 1] > ehi[b, 1] or elo[b, 2] > ehi[a, 2] or elo[a, 2] > ehi[b, 2]):
+                        continue
+                    i, j = owner[a], owner[b]
+                    # A pair shares every cell its boxes' overlap touches; test it
+                    # in one, the cell of the overlap's lowest corner.
+                    cx = max(clo[i, 0], clo[j, 0])
+                    cy = max(clo[i, 1], clo[j, 1])
+                    cz = max(clo[i, 2], clo[j, 2])
+                    if (cx * d1 + cy) * d2 + cz != keys[g]:
+                        continue
+                    if _intersect(P, T, i, j):
+                        out.append((min(i, j), max(i, j)))
+        g = e
+    return out
+
+
+def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+    """Pairs of triangles that intersect each other.
+
+    Parameters
+    ----------
+    points : (N, 3) float array
+    triangles : (T, 3) int array
+        Point indices; neighbours sharing an edge never count.
+    active : (T,) bool array, optional
+        Test only pairs with at least one active triangle (all by default).
+
+    Returns
+    -------
+    (K, 2) int64 array
+        Triangle indices ``i < j``, sorted.
+
+    Example
+    -------
+    >>> import numpy as np
+    >>> P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    >>> triangle_pairs(P, np.array([[0, 1, 2], [1, 3, 2]])).shape   # neighbours
+    (0, 2)
+    """
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    T = np.ascontiguousarray(triangles, dtype=np.int64)
+    if len(T) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    lo, hi, size = _boxes(P, T)
+    if active is None:
+        act = np.ones(len(T), dtype=np.bool_)
+    else:
+        act = np.asarray(active, dtype=np.bool_)
+        if act.shape != (len(T),):
+            raise ValueError(f"active must have one flag per triangle ({len(T)}), got shape {act.shape}")
+        if not act.any():
+            return np.zeros((0, 2), dtype=np.int64)
+        # Only triangles in reach of an active one can pair with it.
+        near = np.flatnonzero(((lo <= hi[act].max(axis=0)) & (hi >= lo[act].min(axis=0))).all(axis=1))
+        if len(near) < len(T):
+            return near[triangle_pairs(P, T[near], act[near])]
+    # Cells about twice a typical box: most triangles fall in one to eight.
+    found = _grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300))
+    pairs = np.array(found, dtype=np.int64).reshape(-1, 2)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
