@@ -98,6 +98,7 @@ class Untangle:
         self.rest_faces = np.zeros(mesh.n_faces, dtype=bool)
         self.rest_faces[self.tri_face[pairs.ravel()]] = True
         self.graph = self._graph()
+        self._degree = np.asarray(self.graph.sum(axis=1), dtype=np.float64).ravel()
         self._tie_length = mesh.mean_edge_length()
         self.ties = self._ties()
 
@@ -126,15 +127,27 @@ class Untangle:
         pairs = pairs[pairs[:, 0] != pairs[:, 1]]
         return pairs[~np.asarray(self.graph[pairs[:, 0], pairs[:, 1]]).ravel().astype(bool)]
 
-    def _tied(self, P) -> sp.csr_matrix:
-        """The graph with the ties still in contact (a mean edge apart at most) in ``P``."""
+    def _smooth(self, D: np.ndarray, r: np.ndarray) -> None:
+        """Move ``D`` on points ``r`` half-way to their neighbours' mean, in place.
+
+        Neighbours are the mesh's and, for tied points, the other end of each
+        tie still in contact (a mean edge apart at most).
+        """
+        total = self.graph[r] @ D
+        count = self._degree[r].copy()
         t = self.ties
-        if not len(t):
-            return self.graph
-        t = t[np.linalg.norm(P[t[:, 0]] - P[t[:, 1]], axis=1) <= self._tie_length]
-        n = self.mesh.n_points
-        T = sp.csr_matrix((np.ones(2 * len(t)), (np.r_[t[:, 0], t[:, 1]], np.r_[t[:, 1], t[:, 0]])), shape=(n, n))
-        return (self.graph + T).tocsr()
+        if len(t):
+            P = self.rest + D
+            t = t[np.linalg.norm(P[t[:, 0]] - P[t[:, 1]], axis=1) <= self._tie_length]
+            at = np.full(len(D), -1)
+            at[r] = np.arange(len(r))
+            for a, b in ((t[:, 0], t[:, 1]), (t[:, 1], t[:, 0])):
+                k = at[a] >= 0
+                np.add.at(total, at[a[k]], D[b[k]])
+                np.add.at(count, at[a[k]], 1.0)
+        # Half-way: a full step overshoots where two layers pull each other,
+        # and oscillates instead of settling.
+        D[r] += 0.5 * (total / np.maximum(count, 1.0)[:, None] - D[r])
 
     def crossing(self, points) -> np.ndarray:
         """Faces that intersect another in ``points`` and did not at rest, or that cross one that did.
@@ -192,16 +205,17 @@ class Untangle:
         if not bad.any():
             return P
         D = P - self.rest
+        region = np.zeros(len(P), dtype=bool)
+        left = np.inf
         for _ in range(self.iterations):
-            G = self._tied(P)
-            region = np.zeros(len(P), dtype=bool)
+            # Around what still crosses; where a round made no progress, the
+            # region keeps growing instead, since a local fixed point holds it.
+            if bad.sum() < left:
+                region = np.zeros(len(P), dtype=bool)
+            left = bad.sum()
             region[self.mesh.face_indices[bad[self.mesh.corner_face]]] = True
             region = self._grow(region)
-            r = np.flatnonzero(region)
-            Gr = G[r]
-            # Half-way to the neighbours' mean: a full step overshoots where two
-            # layers pull each other, and oscillates instead of settling.
-            D[r] += 0.5 * (Gr @ D / np.maximum(np.asarray(Gr.sum(axis=1)), 1.0) - D[r])
+            self._smooth(D, np.flatnonzero(region))
             P = self.rest + D
             bad = self._new(P, region[self.tri].any(axis=1))
             if not bad.any():

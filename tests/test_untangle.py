@@ -1,0 +1,100 @@
+"""deformers.untangle: folds relaxed locally, rest crossings kept, nothing else touched."""
+
+import numpy as np
+import pytest
+
+from deformers.untangle import Untangle, UntangleNode
+from facerig.errors import FormatError, RigError
+from facerig.graph import Graph
+from facerig.mesh import PolyMesh
+from tests.conftest import grid_mesh, self_intersecting_faces
+
+
+def _folded(m):
+    x, y = m.points[:, 0], m.points[:, 1]
+    b = np.exp(-((x - 0.5) ** 2 + (y - 0.5) ** 2) / 0.02)
+    return m.points + np.stack([-0.25 * b * (x > 0.5), 0 * x, 0.04 * np.sin(40 * x) * b], axis=1)
+
+
+def _crossed_sheets():
+    """Two rippled sheets through each other (the sculpt's own crossing)."""
+    g = grid_mesh(20, 20, "quad")
+    A = g.points.copy()
+    A[:, 2] = 0.02 * np.sin(7 * A[:, 0] + 3 * A[:, 1])
+    B = np.stack([0.513 + 0.02 * np.sin(9 * A[:, 0]), A[:, 0], A[:, 1] - 0.5], axis=1)
+    n = len(A)
+    return PolyMesh(np.vstack([A, B]), np.r_[g.face_counts, g.face_counts],
+                    np.r_[g.face_indices, g.face_indices + n]), n
+
+
+def test_fold_is_relaxed_locally():
+    m = grid_mesh(30, 30, "quad")
+    P = _folded(m)
+    assert self_intersecting_faces(m, P).sum() > 40
+    u = Untangle(m)
+    assert u.crossing(P).sum() > 40
+    out = u.apply(P)
+    assert not self_intersecting_faces(m, out).any() and not u.crossing(out).any()
+    # Only points around the fold move, and by less than the fold's own size.
+    changed = (out != P).any(axis=1)
+    assert 0 < changed.sum() < 0.25 * m.n_points
+    assert np.linalg.norm(out - P, axis=1).max() < 0.25
+    far = np.hypot(m.points[:, 0] - 0.5, m.points[:, 1] - 0.5) > 0.4
+    assert not changed[far].any()
+
+
+def test_rest_and_rigid_motion_come_back_exactly():
+    m = grid_mesh(12, 10, "mixed")
+    u = Untangle(m)
+    assert np.array_equal(u.apply(m.points), m.points)
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    moved = m.points @ R.T + [3.0, -1.0, 2.0]
+    assert np.array_equal(u.apply(moved), moved)
+
+
+def test_crossing_at_rest_is_kept_and_carried_along():
+    m, n = _crossed_sheets()
+    u = Untangle(m)
+    rest = self_intersecting_faces(m)
+    np.testing.assert_array_equal(u.rest_faces, rest)
+    assert rest.sum() > 20 and len(u.ties) > 0
+    assert np.array_equal(u.apply(m.points), m.points)
+    # Slide one sheet along itself near the crossing: new faces cross the other.
+    x, y = m.points[:n, 0], m.points[:n, 1]
+    P = m.points.copy()
+    P[:n, 0] += 0.04 * np.exp(-((x - 0.5) ** 2 + (y - 0.5) ** 2) / 0.05)
+    assert (self_intersecting_faces(m, P) & ~rest).any()
+    out = u.apply(P)
+    assert not (self_intersecting_faces(m, out) & ~rest).any()
+    # The tied sheet is carried along with the slide rather than the slide undone.
+    assert np.abs(out[n:] - m.points[n:]).max() > 0.005
+
+
+def test_tested_faces_only():
+    m = grid_mesh(30, 30, "quad")
+    P = _folded(m)
+    untested = np.hypot(*(np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1])[:, :2].T
+                          / m.face_counts) - 0.5) < 0.3
+    assert np.array_equal(Untangle(m, faces=~untested).apply(P), P)
+
+
+def test_node_round_trip_and_bad_input():
+    m = grid_mesh(30, 30, "quad")
+    g = Graph()
+    g.add(UntangleNode(Untangle(m, rings=2, iterations=5)), "u")
+    arrays = {}
+    data = g.to_json(arrays)
+    back = Graph.from_json(data, arrays, context={"mesh": m})
+    node = back.nodes["u"]
+    assert (node.untangle.rings, node.untangle.iterations) == (2, 5)
+    P = _folded(m)
+    np.testing.assert_array_equal(node.compute(P)["points"], g.nodes["u"].compute(P)["points"])
+    with pytest.raises(FormatError, match="mesh"):
+        Graph.from_json(data, arrays)
+    with pytest.raises(RigError, match="boolean mask"):
+        Untangle(m, faces=np.ones(3, dtype=bool))
+    with pytest.raises(RigError, match="rings"):
+        Untangle(m, rings=0)
+    with pytest.raises(RigError, match="expected"):
+        Untangle(m).apply(m.points[:-1])
