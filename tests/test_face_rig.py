@@ -123,6 +123,21 @@ def test_save_load_identical_poses(face, tmp_path):
         assert np.array_equal(back.pose_expression(name), face.pose_expression(name))
 
 
+def test_rig_saved_before_a_remap_existed_still_poses(face, tmp_path):
+    # Files from before the corner_reach remap lack its node: it comes back with its default.
+    import json
+    path = tmp_path / "face.rig.json"
+    face.save(path)
+    data = json.loads(path.read_text())
+    g = data["graph"]
+    g["nodes"] = [n for n in g["nodes"] if n["name"] != "corner_reach"]
+    g["connections"] = [c for c in g["connections"] if "corner_reach" not in c[0] + c[1]]
+    path.write_text(json.dumps(data))
+    back = load(path)
+    assert "corner_reach" in back.graph.nodes
+    assert np.array_equal(back.pose_expression("smile"), face.pose_expression("smile"))
+
+
 def test_transfer_keeps_weights(face):
     P = face.mesh.points + [0.5, -0.25, 1.0]
     moved = face.transfer(P)

@@ -403,9 +403,21 @@ class FaceRig(Rig):
         binding = Binding(mesh, net, kappa=kappa, density=density)
         ctx = {"mesh": mesh, "curvenet": net, "binding": binding}
         base = Rig.from_json(data, arrays, ctx)
+        for name, (src, keys) in NET_REMAPS.items():
+            # A rig saved before this remap existed gets its default, and poses.
+            if name not in base.graph.nodes and "poser" in base.graph.nodes:
+                _add_remap(base.graph, name, src, keys)
         return cls(base.graph, list(base.controls.values()), base.control_inputs, base.output,
                    base.rest_points, base.expressions, base.metadata,
                    mesh=mesh, curvenet=net, binding=binding, frame=frame)
+
+
+def _add_remap(g: Graph, name: str, src: str, keys) -> None:
+    """A remap node ``name`` of net map ``src`` into the poser."""
+    g.add(RemapNode(), name)
+    g.connect(f"net_maps.{src}", f"{name}.x")
+    g.set(f"{name}.spline", RemapSpline(keys))
+    g.connect(f"{name}.y", f"poser.{name}")
 
 
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
@@ -450,10 +462,7 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.add(MouthPoser(net.rest_positions, frame, rest_world), "poser")
     g.connect("jaw.transforms", "poser.transforms")
     for name, (src, keys) in NET_REMAPS.items():
-        g.add(RemapNode(), name)
-        g.connect(f"net_maps.{src}", f"{name}.x")
-        g.set(f"{name}.spline", RemapSpline(keys))
-        g.connect(f"{name}.y", f"poser.{name}")
+        _add_remap(g, name, src, keys)
     g.add(ProfileMoverNode(mover), "mover")
     g.connect("poser.control_points", "mover.control_points")
     g.add(RemapNode(), "gate")
