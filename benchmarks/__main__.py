@@ -25,6 +25,7 @@ from .timing import machine, progress
 
 # Benchmarks owned by others: module, arguments for its main(), result file.
 OTHERS = (("benchmarks.profile_mover", [], "profile_mover.md"),
+          ("benchmarks.intersect", [], "intersect.md"),
           ("benchmarks.load", [], "load.md"))
 BUDGET = 600.0
 

@@ -137,10 +137,11 @@ class Untangle:
         count = self._degree[r].copy()
         t = self.ties
         if len(t):
-            P = self.rest + D
-            t = t[np.linalg.norm(P[t[:, 0]] - P[t[:, 1]], axis=1) <= self._tie_length]
             at = np.full(len(D), -1)
             at[r] = np.arange(len(r))
+            t = t[(at[t[:, 0]] >= 0) | (at[t[:, 1]] >= 0)]
+            gap = (self.rest[t[:, 0]] + D[t[:, 0]]) - (self.rest[t[:, 1]] + D[t[:, 1]])
+            t = t[np.einsum("ij,ij->i", gap, gap) <= self._tie_length ** 2]
             for a, b in ((t[:, 0], t[:, 1]), (t[:, 1], t[:, 0])):
                 k = at[a] >= 0
                 np.add.at(total, at[a[k]], D[b[k]])

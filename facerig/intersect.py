@@ -106,17 +106,51 @@ def _intersect(P, T, i, j):
 
 @numba.njit(cache=True)
 def _boxes(P, T):
+    """Per triangle box corners; the mean box size and the largest extent of all."""
     n = len(T)
     lo = np.empty((n, 3))
     hi = np.empty((n, 3))
     size = 0.0
+    a_lo = np.full(3, np.inf)
+    a_hi = np.full(3, -np.inf)
     for t in range(n):
         for k in range(3):
             a, b, c = P[T[t, 0], k], P[T[t, 1], k], P[T[t, 2], k]
             lo[t, k] = min(a, b, c)
             hi[t, k] = max(a, b, c)
+            a_lo[k] = min(a_lo[k], lo[t, k])
+            a_hi[k] = max(a_hi[k], hi[t, k])
         size += max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
-    return lo, hi, size / max(n, 1)
+    extent = max(a_hi[0] - a_lo[0], a_hi[1] - a_lo[1], a_hi[2] - a_lo[2]) if n else 0.0
+    return lo, hi, size / max(n, 1), extent
+
+
+@numba.njit(cache=True)
+def _near_active(lo, hi, active, h):
+    """Triangles whose box touches a cell (of size ``h``) that an active triangle's box touches."""
+    n = len(lo)
+    o0, o1, o2 = lo[:, 0].min(), lo[:, 1].min(), lo[:, 2].min()
+    d0 = int((hi[:, 0].max() - o0) / h) + 1
+    d1 = int((hi[:, 1].max() - o1) / h) + 1
+    d2 = int((hi[:, 2].max() - o2) / h) + 1
+    marked = np.zeros((d0, d1, d2), dtype=np.bool_)
+    for t in range(n):
+        if active[t]:
+            for x in range(int((lo[t, 0] - o0) / h), int((hi[t, 0] - o0) / h) + 1):
+                for y in range(int((lo[t, 1] - o1) / h), int((hi[t, 1] - o1) / h) + 1):
+                    for z in range(int((lo[t, 2] - o2) / h), int((hi[t, 2] - o2) / h) + 1):
+                        marked[x, y, z] = True
+    near = np.zeros(n, dtype=np.bool_)
+    for t in range(n):
+        if active[t]:
+            near[t] = True
+            continue
+        for x in range(int((lo[t, 0] - o0) / h), int((hi[t, 0] - o0) / h) + 1):
+            for y in range(int((lo[t, 1] - o1) / h), int((hi[t, 1] - o1) / h) + 1):
+                for z in range(int((lo[t, 2] - o2) / h), int((hi[t, 2] - o2) / h) + 1):
+                    if marked[x, y, z]:
+                        near[t] = True
+    return near
 
 
 @numba.njit(cache=True)
@@ -223,7 +257,7 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
     T = np.ascontiguousarray(triangles, dtype=np.int64)
     if len(T) < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    lo, hi, size = _boxes(P, T)
+    lo, hi, size, extent = _boxes(P, T)
     if active is None:
         act = np.ones(len(T), dtype=np.bool_)
     else:
@@ -232,11 +266,19 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
             raise ValueError(f"active must have one flag per triangle ({len(T)}), got shape {act.shape}")
         if not act.any():
             return np.zeros((0, 2), dtype=np.int64)
-        # Only triangles in reach of an active one can pair with it.
-        near = np.flatnonzero(((lo <= hi[act].max(axis=0)) & (hi >= lo[act].min(axis=0))).all(axis=1))
-        if len(near) < len(T):
-            return near[triangle_pairs(P, T[near], act[near])]
+        # Only triangles in reach of an active one can pair with it: those
+        # sharing a coarse cell (four typical boxes) with one.
+        cell = 4.0 * size
+        if extent / max(cell, 1e-300) < 200:
+            near = np.flatnonzero(_near_active(lo, hi, act, max(cell, 1e-300)))
+            if len(near) < len(T):
+                T, lo, hi, act = T[near], lo[near], hi[near], act[near]
+                size = _boxes(P, T)[2]
+                return near[_sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))]
     # Cells about twice a typical box: most triangles fall in one to eight.
-    found = _grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300))
+    return _sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))
+
+
+def _sorted(found) -> np.ndarray:
     pairs = np.array(found, dtype=np.int64).reshape(-1, 2)
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
