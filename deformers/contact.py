@@ -62,8 +62,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from facerig.errors import FormatError, MeshError, RigError
-from facerig.graph import Node, Port, register_node
+from facerig.errors import MeshError, RigError
+from facerig.graph import Node, Port, context_mesh, loading, register_node
 from facerig.mesh import PolyMesh, cross_rows
 
 #: Face flags: upper lip, lower lip, inner wall (behind the seam), tested lip
@@ -511,11 +511,7 @@ class LipContactNode(Node):
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> LipContactNode:
         """Rebuild on the load context's mesh."""
-        mesh = context.get("mesh") if isinstance(context, Mapping) else context
-        if not isinstance(mesh, PolyMesh):
-            raise FormatError("node type LipContactNode needs the mesh in the load context ({'mesh': PolyMesh})")
-        try:
+        mesh = context_mesh(context, cls.type_name)
+        with loading(cls.type_name):
             return cls(LipContact(mesh, arrays["flags"], data["depth"], data["margin"], data["proximity"],
                                   data["iterations"], data["rings"]))
-        except (KeyError, TypeError, RigError) as e:
-            raise FormatError(f"node type LipContactNode: malformed saved data ({e})") from None

@@ -84,8 +84,8 @@ import scipy.sparse as sp
 
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
-from facerig.errors import CurvenetError, FormatError
-from facerig.graph import Node, Port, register_node
+from facerig.errors import CurvenetError
+from facerig.graph import Node, Port, context_mesh, loading, register_node
 from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
 
@@ -756,11 +756,8 @@ class ProfileMoverNode(Node):
         A context that also holds a ``binding`` of the same net (as a face rig's
         does, for its parametrization) is reused, so loading factorizes once.
         """
-        mesh = context.get("mesh") if isinstance(context, Mapping) else context
-        if not isinstance(mesh, PolyMesh):
-            raise FormatError(f"node type {cls.type_name}: loading needs the mesh, as "
-                              "context={'mesh': PolyMesh}")
-        try:
+        mesh = context_mesh(context, cls.type_name)
+        with loading(cls.type_name):
             kappa, density = float(data["kappa"]), float(data["density"])
             cross = str(data.get("cross", "affine"))
             # Files from before frame_density framed every sample.
@@ -773,7 +770,3 @@ class ProfileMoverNode(Node):
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
                                     frame_density=frame_density))
-        except (KeyError, TypeError, ValueError) as e:
-            if isinstance(e, FormatError):
-                raise
-            raise FormatError(f"node type {cls.type_name}: malformed saved data ({e})") from e

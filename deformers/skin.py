@@ -36,14 +36,13 @@ True
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from facerig.errors import FormatError, RigError
-from facerig.graph import Node, Port, register_node
+from facerig.graph import Node, Port, loading, register_node
 from facerig.io import atomic_path
 
 #: Tolerance of the partition-of-unity check on weight rows.
@@ -718,17 +717,6 @@ def _skeleton_from_json(data: dict, arrays: Mapping[str, np.ndarray]) -> Skeleto
     return Skeleton(data["names"], data["parents"], arrays[data["rest_local"]["$array"]])
 
 
-@contextmanager
-def _loading(type_name: str):
-    """Turn the errors of reading a malformed node description into FormatError."""
-    try:
-        yield
-    except (KeyError, TypeError, IndexError) as e:
-        raise FormatError(f"node type {type_name}: malformed saved data ({e!r})") from e
-    except RigError as e:
-        raise FormatError(f"node type {type_name}: {e}") from e
-
-
 @register_node
 class JawNode(Node):
     """Graph node: jaw controls → posed world transforms of a skeleton.
@@ -774,7 +762,7 @@ class JawNode(Node):
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> JawNode:
         """Rebuild from :meth:`to_json` (``context`` is unused)."""
-        with _loading(cls.type_name):
+        with loading(cls.type_name):
             skeleton = _skeleton_from_json(data["skeleton"], arrays)
             keys = ("joint", "pivot", "hinge_axis", "up_axis", "forward_axis",
                     "open_gain", "side_gain", "side_slide", "forward_gain")
@@ -829,7 +817,7 @@ class SkinNode(Node):
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> SkinNode:
         """Rebuild from :meth:`to_json` (``context`` is unused)."""
-        with _loading(cls.type_name):
+        with loading(cls.type_name):
             skeleton = _skeleton_from_json(data["skeleton"], arrays)
             wd = data["weights"]
             csr = (arrays[wd[k]["$array"]] for k in ("data", "indices", "indptr"))

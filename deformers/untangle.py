@@ -45,8 +45,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from facerig.errors import FormatError, RigError
-from facerig.graph import Node, Port, register_node
+from facerig.errors import RigError
+from facerig.graph import Node, Port, context_mesh, loading, register_node
 from facerig.intersect import triangle_pairs
 from facerig.mesh import PolyMesh
 
@@ -263,10 +263,6 @@ class UntangleNode(Node):
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> UntangleNode:
         """Rebuild on the load context's mesh."""
-        mesh = context.get("mesh") if isinstance(context, Mapping) else context
-        if not isinstance(mesh, PolyMesh):
-            raise FormatError("node type UntangleNode needs the mesh in the load context ({'mesh': PolyMesh})")
-        try:
+        mesh = context_mesh(context, cls.type_name)
+        with loading(cls.type_name):
             return cls(Untangle(mesh, np.asarray(arrays["faces"]).astype(bool), data["rings"], data["iterations"]))
-        except (KeyError, TypeError, RigError) as e:
-            raise FormatError(f"node type UntangleNode: malformed saved data ({e})") from None

@@ -33,6 +33,7 @@ import os
 import zipfile
 import time
 from collections.abc import Callable, Iterable, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, ClassVar
@@ -273,6 +274,66 @@ class Node:
 
 
 _NODE_TYPES: dict[str, type[Node]] = {}
+
+
+@contextmanager
+def loading(type_name: str):
+    """Report what goes wrong rebuilding a node from saved data as a FormatError naming its type.
+
+    Wrap a node's :meth:`Node.from_json` body in it: a missing field, a value
+    of the wrong type or one its constructor refuses becomes ``node type
+    T: malformed saved data (…)``; a FormatError passes through.
+
+    Parameters
+    ----------
+    type_name : str
+
+    Example
+    -------
+    >>> try:
+    ...     with loading("Demo"):
+    ...         {}["gain"]
+    ... except FormatError as e:
+    ...     print(e)
+    node type Demo: malformed saved data ('gain')
+    """
+    try:
+        yield
+    except FormatError:
+        raise
+    except (KeyError, TypeError, IndexError, ValueError) as e:
+        raise FormatError(f"node type {type_name}: malformed saved data ({e})") from e
+
+
+def context_mesh(context: Any, type_name: str) -> PolyMesh:
+    """The mesh a node is loaded onto: ``context["mesh"]``, or ``context`` itself.
+
+    Parameters
+    ----------
+    context : mapping or PolyMesh
+        What :meth:`Graph.from_json` was given.
+    type_name : str
+        For the error.
+
+    Returns
+    -------
+    PolyMesh
+
+    Raises
+    ------
+    FormatError
+        When there is no mesh.
+
+    Example
+    -------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [3], [0, 1, 2])
+    >>> context_mesh({"mesh": m}, "Demo") is m
+    True
+    """
+    mesh = context.get("mesh") if isinstance(context, Mapping) else context
+    if not isinstance(mesh, PolyMesh):
+        raise FormatError(f"node type {type_name} needs the mesh in the load context ({{'mesh': PolyMesh}})")
+    return mesh
 
 
 def register_node(cls: type[Node]) -> type[Node]:

@@ -30,7 +30,7 @@ from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import FormatError, RigError
-from facerig.graph import Graph, Node, Port, register_node
+from facerig.graph import Graph, Node, Port, loading, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
 from facerig.remap import RemapNode, RemapSpline
@@ -230,10 +230,8 @@ class MouthPoser(Node):
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
-        try:
+        with loading(cls.type_name):
             return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"])
-        except (KeyError, TypeError) as e:
-            raise FormatError(f"node type MouthPoser: malformed saved data ({e})") from None
 
 
 @register_node
