@@ -8,10 +8,12 @@ rest (:func:`facerig.intersect.triangle_pairs`, on the triangles the pose
 moved), and smooths the pose's displacement on their points and one ring
 around: each round moves a point's displacement half-way to the mean of its
 neighbours' (damped Jacobi on the graph Laplacian), then tests the
-triangles it moved again, until nothing new crosses or ``iterations`` rounds
-have run. Each round changes only what still crosses, so the fix stays
-local: on the ICT face rig's library it moves points by 0.1 mouth
-half-widths at most.
+triangles it moved again. Where a round makes no progress the region grows
+by a ring instead, since a local fixed point holds it. It stops when nothing
+new crosses, or after ``patience`` rounds without a new best, and returns the
+round with the fewest new crossings: never worse than the pose. Each round
+changes only what still crosses, so the fix stays local: on the ICT face
+rig's library it moves points by 0.1 mouth half-widths at most.
 
 Skin that already crosses at rest is the sculpt's own (a mouth corner whose
 lips overlap); sliding one of those layers along the other would spread
@@ -64,7 +66,11 @@ class Untangle:
     rings : int
         Rings of points the region grows by each round.
     iterations : int
-        Rounds at most; what still crosses after them is left.
+        Rounds at most.
+    patience : int
+        Rounds without a new fewest-crossing state before it stops. The result
+        is the round with the fewest new crossings, never more than the pose
+        had.
 
     Raises
     ------
@@ -80,16 +86,16 @@ class Untangle:
     True
     """
 
-    def __init__(self, mesh: PolyMesh, faces=None, rings: int = 1, iterations: int = 40):
+    def __init__(self, mesh: PolyMesh, faces=None, rings: int = 1, iterations: int = 60, patience: int = 24):
         faces = np.ones(mesh.n_faces, dtype=bool) if faces is None else np.asarray(faces)
         if faces.shape != (mesh.n_faces,) or faces.dtype != bool:
             raise RigError(f"faces must be a boolean mask over the {mesh.n_faces} faces, got "
                            f"{faces.dtype} of shape {faces.shape}")
-        for name, v in (("rings", rings), ("iterations", iterations)):
+        for name, v in (("rings", rings), ("iterations", iterations), ("patience", patience)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise RigError(f"{name} must be a positive integer, got {v!r}")
         self.mesh, self.faces = mesh, faces
-        self.rings, self.iterations = int(rings), int(iterations)
+        self.rings, self.iterations, self.patience = int(rings), int(iterations), int(patience)
         tri, tri_face = mesh.triangles
         keep = faces[tri_face]
         self.tri, self.tri_face = tri[keep], tri_face[keep]
@@ -208,6 +214,7 @@ class Untangle:
         D = P - self.rest
         region = np.zeros(len(P), dtype=bool)
         left = np.inf
+        best, best_D, since = int(bad.sum()), D.copy(), 0
         for _ in range(self.iterations):
             # Around what still crosses; where a round made no progress, the
             # region keeps growing instead, since a local fixed point holds it.
@@ -217,11 +224,16 @@ class Untangle:
             region[self.mesh.face_indices[bad[self.mesh.corner_face]]] = True
             region = self._grow(region)
             self._smooth(D, np.flatnonzero(region))
-            P = self.rest + D
-            bad = self._new(P, region[self.tri].any(axis=1))
-            if not bad.any():
+            bad = self._new(self.rest + D, region[self.tri].any(axis=1) | bad[self.tri_face])
+            if bad.sum() < best:
+                best, best_D, since = int(bad.sum()), D.copy(), 0
+            else:
+                since += 1
+            # Done, or a grown region undoing more than it mends (smoothing
+            # away the contact node's pushes): keep the best round.
+            if not best or since >= self.patience:
                 break
-        return P
+        return self.rest + best_D
 
 
 @register_node
@@ -258,11 +270,13 @@ class UntangleNode(Node):
     def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
         u = self.untangle
         arrays["faces"] = u.faces.astype(np.uint8)
-        return {"faces": {"$array": "faces"}, "rings": u.rings, "iterations": u.iterations}
+        return {"faces": {"$array": "faces"}, "rings": u.rings, "iterations": u.iterations,
+                "patience": u.patience}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context=None) -> UntangleNode:
         """Rebuild on the load context's mesh."""
         mesh = context_mesh(context, cls.type_name)
         with loading(cls.type_name):
-            return cls(Untangle(mesh, np.asarray(arrays["faces"]).astype(bool), data["rings"], data["iterations"]))
+            return cls(Untangle(mesh, np.asarray(arrays["faces"]).astype(bool), data["rings"], data["iterations"],
+                                data.get("patience", 24)))
