@@ -26,7 +26,7 @@ any rigid motion of it among them.
 
 Example
 -------
-A strip whose middle is pushed down through the part beyond it, folded in two:
+A strip at rest comes back as it is:
 
 >>> import numpy as np
 >>> from facerig.mesh import PolyMesh

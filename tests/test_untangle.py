@@ -71,6 +71,19 @@ def test_crossing_at_rest_is_kept_and_carried_along():
     assert np.abs(out[n:] - m.points[n:]).max() > 0.005
 
 
+def test_never_more_crossings_than_the_pose():
+    # Whatever a round does, the result is the round with the fewest new
+    # crossings: with a step that only scrambles, that is the pose itself.
+    class Scrambling(Untangle):
+        def _smooth(self, D, r):
+            D[r] += np.random.default_rng(len(r)).normal(scale=0.2, size=(len(r), 3))
+
+    m = grid_mesh(30, 30, "quad")
+    P = _folded(m)
+    u = Scrambling(m, iterations=5, patience=5)
+    assert np.array_equal(u.apply(P), P)
+
+
 def test_tested_faces_only():
     m = grid_mesh(30, 30, "quad")
     P = _folded(m)
