@@ -79,7 +79,44 @@ def rig_cost(repeat: int = 15) -> dict:
     return out
 
 
-def report(rows: list[dict], rig: dict) -> str:
+def random_poses(rig, count: int, seed: int = 0) -> dict:
+    """Random poses (two to five controls at random values): how many have new crossings, before and after untangle."""
+    m = rig.mesh
+    skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
+    tri, tri_face = m.triangles
+    T, T_face = tri[skin[tri_face]], tri_face[skin[tri_face]]
+
+    def self_intersecting_faces(mesh, P, faces=None):
+        hit = np.zeros(mesh.n_faces, dtype=bool)
+        hit[T_face[_pymeshlab(P, T)]] = True
+        return hit
+
+    rest = self_intersecting_faces(m, m.points)
+    rng = np.random.default_rng(seed)
+    controls = list(rig.controls.values())
+    before = after = worst = 0
+    for _ in range(count):
+        pick = rng.choice(len(controls), size=rng.integers(2, 6), replace=False)
+        P = rig.pose(**{controls[i].name: float(rng.uniform(controls[i].min, controls[i].max)) for i in pick})
+        n0 = (self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin) & ~rest).sum()
+        n1 = (self_intersecting_faces(m, P, faces=skin) & ~rest).sum()
+        before, after, worst = before + (n0 > 0), after + (n1 > 0), max(worst, int(n1))
+    return {"count": count, "before": int(before), "after": int(after), "worst": worst}
+
+
+def robustness(count: int) -> dict:
+    """:func:`random_poses` on the built-in face and the ICT head."""
+    from facerig.io import read_mesh
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+    progress(f"intersect: {count} random poses on the built-in face and ICT")
+    face = default_face(5000)
+    return {"built-in face (5k)": random_poses(build(face, default_landmarks(face)), count),
+            "ICT head": random_poses(build(read_mesh(ICT / "generic_neutral_mesh.obj"), str(ICT / "landmarks.json")),
+                                     count)}
+
+
+def report(rows: list[dict], rig: dict, rand: dict) -> str:
     """The markdown section."""
     m = machine()
     lines = ["# Self-intersection tests", "",
@@ -101,6 +138,13 @@ def report(rows: list[dict], rig: dict) -> str:
     for name, r in rig.items():
         lines.append(f"| {name} | {r['crossing']} | {r['left']} | {r['moved']:.3f} | {1e3 * r['untangle']:.1f} | "
                      f"{1e3 * r['pose']:.1f} | {100 * r['untangle'] / r['pose']:.0f} % |")
+    lines += ["", "### Random poses", "",
+              "Two to five controls at uniform random values in their ranges (seed 0). New self-intersecting "
+              "skin faces per pymeshlab, after the contact node and after the untangle node.", "",
+              "| mesh | poses | with new crossings after contact | after untangle | most faces left |",
+              "|---|---:|---:|---:|---:|"]
+    for label, r in rand.items():
+        lines.append(f"| {label} | {r['count']} | {r['before']} | {r['after']} | {r['worst']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -109,7 +153,7 @@ def main(argv=None) -> None:
     p.add_argument("--quick", action="store_true", help="smaller meshes, fewer repeats")
     args = p.parse_args(argv)
     rows = detection((2_000, 5_000) if args.quick else (5_000, 25_000, 100_000), 3 if args.quick else 7)
-    text = report(rows, rig_cost(5 if args.quick else 15))
+    text = report(rows, rig_cost(5 if args.quick else 15), robustness(20 if args.quick else 100))
     RESULTS.mkdir(exist_ok=True)
     from facerig.io import atomic_write
     with atomic_write(RESULTS / "intersect.md", "w") as f:
