@@ -129,6 +129,8 @@ def cmd_info(args) -> int:
     print(f"curvenet: {rig.curvenet.n_points} points, {len(rig.curvenet.curves)} curves "
           f"({', '.join(c.name for c in rig.curvenet.curves)})")
     print(f"maps: {', '.join(rig.curvenet.map_names)}; parts no curve reaches: {len(rig.binding.unreached)}")
+    clean = [n for n in ("contact", "untangle") if n in rig.graph.nodes]
+    print(f"graph: {len(rig.graph.nodes)} nodes, output {rig.output}; clean-up nodes: {', '.join(clean) or 'none'}")
     print("controls:")
     for c in rig.controls.values():
         print(f"  {c.name:22s} [{c.min:g}, {c.max:g}] default {c.default:g}")

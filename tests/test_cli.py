@@ -47,6 +47,7 @@ def test_pose_and_info_from_saved_rig(demo, tmp_path):
     assert np.allclose(posed.points, demo_smile.points, atol=1e-6)
     r = run("info", str(rig))
     assert r.returncode == 0 and "jaw_open" in r.stdout and "expressions:" in r.stdout
+    assert "output untangle.points; clean-up nodes: contact, untangle" in r.stdout
 
 
 def test_errors_are_one_line_without_traceback(demo, tmp_path):
@@ -76,3 +77,4 @@ def test_build_without_contact_or_untangle(tmp_path):
     assert r.returncode == 0, r.stderr
     rig = load(tmp_path / "bare.rig.json")
     assert not {"contact", "untangle"} & set(rig.graph.nodes) and rig.output == "out.points"
+    assert "clean-up nodes: none" in run("info", str(tmp_path / "bare.rig.json")).stdout
