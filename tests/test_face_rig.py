@@ -246,7 +246,7 @@ def test_mediapipe_mouth_is_cut_open(mediapipe_rig, mediapipe_mesh):
                for loop in rig.mesh.boundary_loops)
 
 
-@pytest.mark.parametrize("which", ["face", "ict_rig"])
+@pytest.mark.parametrize("which", ["face", "ict_rig", "mediapipe_rig", "makehuman_rig"])
 def test_no_new_self_intersections_in_the_skin(which, request):
     from tests.conftest import self_intersecting_faces
     rig = request.getfixturevalue(which)
