@@ -114,7 +114,7 @@ def branch_frames(bv, nxt, left, right):
 @numba.njit(cache=True, error_model="numpy")
 def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
                cv_ptr, cv_idx, cv_val, cm_ptr, cm_idx, cm_val,
-               order, first, span, span_start, span_end, span_sign, frac, last_pos, rest_ref,
+               order, first, span, span_start, span_end, span_sign, frac, last_pos, rest_ref, rest_theta,
                g_ptr, g_idx, g_val, framed, cs_ptr, cs_idx, cs_val, ce_ptr, ce_idx, ce_val):
     """Per-sample tangents, lengths, framed normals and cross images of a posed net.
 
@@ -145,6 +145,9 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
         last position.
     rest_ref : (3, K) array
         Rest normals at the positions (zeros: use an axis).
+    rest_theta : (S,) array
+        Each span's end mismatch at rest: a pose's mismatch is taken within
+        ±π of it, so the torsion spread along a span changes continuously.
     g_*, framed
         Positions → framed samples (CSR, F × K) and the framed samples.
     cs_*, ce_*
@@ -156,6 +159,7 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
     length : (M,) tangent lengths
     n : (3, F) unit normals of the framed samples
     cross : (3, F) cross images of the framed samples
+    theta : (S,) per span, the end mismatch spread along it
 
     Examples
     --------
@@ -173,8 +177,10 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
     F = len(framed)
     n = np.empty((3, F))
     cross = np.empty((3, F))
+    S = len(span_start)
+    theta = np.zeros(S)
     if nb == 0:
-        return t, length, n, cross
+        return t, length, n, cross, theta
     bt, bl, m, cn, bn, bw = branch_frames(bv, nxt, left, right)
     coords = np.zeros((nb, 3))
     if affine:
@@ -234,8 +240,6 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
         c0, c1, c2 = _turn(p0, p1, p2, a0, a1, a2, v0, v1, v2)
         acc += atan2(c0 * s0 + c1 * s1 + c2 * s2, c0 * r0 + c1 * r1 + c2 * r2)
         psi[p] = acc
-    S = len(span_start)
-    theta = np.zeros(S)
     for s in range(S):
         e = span_end[s]
         if e < 0:
@@ -250,7 +254,14 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
         w0, w1, w2 = _turn(t[0, i], t[1, i], t[2, i], e0, e1, e2, u0, u1, u2)
         n0, n1, n2 = bn[e, 0], bn[e, 1], bn[e, 2]
         x0, x1, x2 = n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0
-        theta[s] = atan2(w0 * x0 + w1 * x1 + w2 * x2, w0 * n0 + w1 * n1 + w2 * n2)
+        raw = atan2(w0 * x0 + w1 * x1 + w2 * x2, w0 * n0 + w1 * n1 + w2 * n2)
+        # An angle is known mod 2π, but its spread along the span is not: taken
+        # as is, a mismatch near ±π (the branch normals at a span's two ends
+        # can face opposite ways at rest) flips sign under a small pose and
+        # turns the frames along the span by up to a full turn at once.
+        step = raw - rest_theta[s]
+        step -= 2.0 * np.pi * np.floor((step + np.pi) / (2.0 * np.pi))
+        theta[s] = rest_theta[s] + step
     nk = np.empty((3, K))
     for p in range(K):
         phi = psi[p] + theta[span[p]] * frac[p]
@@ -293,7 +304,7 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
             x1 += w * cb[s, 1]
             x2 += w * cb[s, 2]
         cross[0, f], cross[1, f], cross[2, f] = x0, x1, x2
-    return t, length, n, cross
+    return t, length, n, cross, theta
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -291,6 +291,7 @@ class _NetFrames:
         # Reference perpendiculars come from the rest normals; for the rest
         # frames themselves (zeros here) the kernel falls back to an axis.
         self.rest_ref = np.zeros((3, K))
+        self.rest_theta = np.zeros(len(self.span_start))
         self.left, self.right = np.ascontiguousarray(self.side[:, 0]), np.ascontiguousarray(self.side[:, 1])
         self.rest_bl = self.rest_bw = np.zeros(nb)
         self.cross_from_v = self.cross_from_m = sp.csr_matrix((nb, nb))
@@ -298,6 +299,7 @@ class _NetFrames:
             self._set_rest(X, flat)
         rest_n = self.evaluate(X)[2]
         self.rest_ref = np.ascontiguousarray(rest_n[:, rank[order]])
+        self.rest_theta = self._kernel(X)[4]
         bad = ~np.isfinite(rest_n).all(axis=0)
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
@@ -414,13 +416,16 @@ class _NetFrames:
         cross : (3, F) image of the rest cross direction ``n̆ × t̆`` in the posed
             frame ``(t, n × t, n)`` at the framed samples; ``(0, 1, 0)`` at rest
         """
+        return self._kernel(C)[:4]
+
+    def _kernel(self, C: np.ndarray):
         d = np.ascontiguousarray((self.T_op @ C).T)
         bv = np.ascontiguousarray(self.Br @ C) if self.nb else np.zeros((0, 3))
         return net_frames(d, bv, self.next, self.left, self.right, self.rest_bl, self.rest_bw,
                           self.cross == "affine", *self._csr(self.cross_from_v), *self._csr(self.cross_from_m),
                           self.order, self.first, self.span, self.span_start, self.span_end, self.span_sign,
-                          self.frac, self.span_last, self.rest_ref, *self._csr(self.gather), self.framed,
-                          *self._csr(self.cross_start), *self._csr(self.cross_end))
+                          self.frac, self.span_last, self.rest_ref, self.rest_theta, *self._csr(self.gather),
+                          self.framed, *self._csr(self.cross_start), *self._csr(self.cross_end))
 
     @staticmethod
     def _csr(A: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

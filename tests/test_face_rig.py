@@ -261,6 +261,25 @@ def test_no_new_self_intersections_in_the_skin(which, request):
     assert not bad, f"new self-intersecting skin faces: {bad}"
 
 
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_poses_are_continuous_in_the_controls(which, request):
+    # A twentieth of a control's range moves no point far: the Profile Mover's
+    # torsion is taken relative to rest, so a span whose end mismatch sits
+    # near ±π at rest does not flip (on ICT it jumped 0.26 half widths at once).
+    rig = request.getfixturevalue(which)
+    for name in ("smile_l", "jaw_side", "pucker"):
+        c = rig.controls[name]
+        steps = []
+        prev = None
+        for v in np.linspace(c.min, c.max, 21):
+            rig.pose(**{name: float(v)})
+            P = rig.graph.get("out.points").copy()
+            if prev is not None:
+                steps.append(np.linalg.norm(P - prev, axis=1).max())
+            prev = P
+        assert max(steps) < 2.5 * np.median(steps), (name, max(steps) / rig.frame.half_width)
+
+
 def test_closed_skin_is_not_a_mouth():
     # A plain bumpy sheet with landmarks drawn on it has no mouth to rig.
     from tests.conftest import grid_mesh

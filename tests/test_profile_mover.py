@@ -335,7 +335,8 @@ def reference_frames(fr, C):
         te = -bt[fr.span_end[s]]
         ue = _turn_cols(tk[:, p:p + 1], te[:, None], ul[:, None])[:, 0]
         nb = bn[fr.span_end[s]]
-        theta[s] = np.arctan2(ue @ np.cross(nb, te), ue @ nb)
+        step = np.arctan2(ue @ np.cross(nb, te), ue @ nb) - fr.rest_theta[s]
+        theta[s] = fr.rest_theta[s] + (step + np.pi) % (2 * np.pi) - np.pi
     phi = psi + theta[fr.span] * fr.frac
     nk = np.cos(phi) * ref + np.sin(phi) * side
     ca = coords[fr.span_start] * np.stack([np.ones_like(fr.span_sign), np.ones_like(fr.span_sign), fr.span_sign], 1)
