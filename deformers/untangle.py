@@ -68,9 +68,9 @@ class Untangle:
     iterations : int
         Rounds at most.
     patience : int
-        Rounds without a new fewest-crossing state before it stops. The result
-        is the round with the fewest new crossings, never more than the pose
-        had.
+        Rounds without a new best before it stops. The result is the round
+        with the fewest faces crossing that did not at rest, never more than
+        the pose had.
 
     Raises
     ------
@@ -214,7 +214,8 @@ class Untangle:
         D = P - self.rest
         region = np.zeros(len(P), dtype=bool)
         left = np.inf
-        best, best_D, since = int(bad.sum()), D.copy(), 0
+        # Scored as the faces crossing now that did not at rest.
+        best, best_D, since = int((bad & ~self.rest_faces).sum()), D.copy(), 0
         for _ in range(self.iterations):
             # Around what still crosses; where a round made no progress, the
             # region keeps growing instead, since a local fixed point holds it.
@@ -225,8 +226,9 @@ class Untangle:
             region = self._grow(region)
             self._smooth(D, np.flatnonzero(region))
             bad = self._new(self.rest + D, region[self.tri].any(axis=1) | bad[self.tri_face])
-            if bad.sum() < best:
-                best, best_D, since = int(bad.sum()), D.copy(), 0
+            score = int((bad & ~self.rest_faces).sum())
+            if score < best:
+                best, best_D, since = score, D.copy(), 0
             else:
                 since += 1
             # Done, or a grown region undoing more than it mends (smoothing
