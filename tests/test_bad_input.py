@@ -58,12 +58,6 @@ def test_garbage_usd_names_file(tmp_path, name, data):
         read_mesh(tmp_path / name)
 
 
-def test_truncated_off_says_truncated(tmp_path):
-    (tmp_path / "t.off").write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
-    with pytest.raises(MeshError, match=r"t\.off: truncated"):
-        read_mesh(tmp_path / "t.off")
-
-
 def test_ply_face_naming_missing_point(tmp_path):
     (tmp_path / "f.ply").write_text(
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"

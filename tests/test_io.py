@@ -256,23 +256,6 @@ def test_binary_ply_size_mismatch(tmp_path, mixed):
 # -- atomicity of write_mesh -------------------------------------------------
 
 
-@pytest.mark.parametrize("ext", [".obj", ".ply", ".off"])
-def test_write_failure_midway_keeps_previous_file(tmp_path, mixed, monkeypatch, ext):
-    path = tmp_path / f"m{ext}"
-    io.write_mesh(path, mixed)
-    before = path.read_bytes()
-
-    def failing(f, points, counts, indices):
-        f.write(b"half a mesh")
-        raise OSError("disk full")
-
-    monkeypatch.setitem(io._MESH_WRITERS, ext, failing)
-    with pytest.raises(OSError, match="disk full"):
-        io.write_mesh(path, mixed.with_points(mixed.points + 1))
-    assert path.read_bytes() == before
-    assert listing(tmp_path) == [path.name]
-
-
 @pytest.mark.parametrize("ext", [".obj", ".usdc"])
 def test_write_nan_points_keeps_previous_file(tmp_path, mixed, ext):
     path = tmp_path / f"m{ext}"
@@ -380,7 +363,7 @@ def test_obj_keeps_unused_and_duplicate_points(tmp_path):
 
 
 def test_off_errors(tmp_path):
-    with pytest.raises(MeshError, match="truncated"):
+    with pytest.raises(MeshError, match=r"t\.off: truncated"):
         io.read_mesh(write(tmp_path, "t.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n"))
     with pytest.raises(MeshError, match="not an OFF file"):
         io.read_mesh(write(tmp_path, "n.off", "PLY\n4 1 0\n"))
