@@ -27,6 +27,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .errors import MeshError
+
 
 @numba.njit(cache=True, inline="always")
 def _crosses(P, a, b, p0, p1, p2):
@@ -106,23 +108,27 @@ def _intersect(P, T, i, j):
 
 @numba.njit(cache=True)
 def _boxes(P, T):
-    """Per triangle box corners; the mean box size and the largest extent of all."""
+    """Per triangle box corners; the mean box size, the largest extent of all and
+    the first triangle with a non-finite corner (−1: none)."""
     n = len(T)
     lo = np.empty((n, 3))
     hi = np.empty((n, 3))
     size = 0.0
     a_lo = np.full(3, np.inf)
     a_hi = np.full(3, -np.inf)
+    bad = -1
     for t in range(n):
         for k in range(3):
             a, b, c = P[T[t, 0], k], P[T[t, 1], k], P[T[t, 2], k]
+            if bad < 0 and not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+                bad = t
             lo[t, k] = min(a, b, c)
             hi[t, k] = max(a, b, c)
             a_lo[k] = min(a_lo[k], lo[t, k])
             a_hi[k] = max(a_hi[k], hi[t, k])
         size += max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
     extent = max(a_hi[0] - a_lo[0], a_hi[1] - a_lo[1], a_hi[2] - a_lo[2]) if n else 0.0
-    return lo, hi, size / max(n, 1), extent
+    return lo, hi, size / max(n, 1), extent, bad
 
 
 @numba.njit(cache=True)
@@ -246,6 +252,12 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
     (K, 2) int64 array
         Triangle indices ``i < j``, sorted.
 
+    Raises
+    ------
+    MeshError
+        For arrays of the wrong shape, a triangle naming a missing point, a
+        non-finite corner, or an ``active`` mask of the wrong length.
+
     Example
     -------
     >>> import numpy as np
@@ -255,15 +267,27 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
     """
     P = np.ascontiguousarray(points, dtype=np.float64)
     T = np.ascontiguousarray(triangles, dtype=np.int64)
+    # The compiled loops do not check bounds: bad input is refused here.
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise MeshError(f"points must be an (N, 3) array, got shape {P.shape}")
+    if T.ndim != 2 or T.shape[1] != 3:
+        raise MeshError(f"triangles must be a (T, 3) array, got shape {T.shape}")
     if len(T) < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    lo, hi, size, extent = _boxes(P, T)
+    out = (T < 0) | (T >= len(P))
+    if out.any():
+        t = int(np.flatnonzero(out.any(axis=1))[0])
+        raise MeshError(f"triangle {t} refers to point {int(T[t][out[t]][0])}, but there are {len(P)} points")
+    lo, hi, size, extent, bad = _boxes(P, T)
+    if bad >= 0:
+        p = int(T[bad][~np.isfinite(P[T[bad]]).all(axis=1)][0])
+        raise MeshError(f"triangle {bad}: point {p} has a non-finite coordinate")
     if active is None:
         act = np.ones(len(T), dtype=np.bool_)
     else:
         act = np.asarray(active, dtype=np.bool_)
         if act.shape != (len(T),):
-            raise ValueError(f"active must have one flag per triangle ({len(T)}), got shape {act.shape}")
+            raise MeshError(f"active must have one flag per triangle ({len(T)}), got shape {act.shape}")
         if not act.any():
             return np.zeros((0, 2), dtype=np.int64)
         # Only triangles in reach of an active one can pair with it: those
@@ -273,7 +297,7 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
             near = np.flatnonzero(_near_active(lo, hi, act, max(cell, 1e-300)))
             if len(near) < len(T):
                 T, lo, hi, act = T[near], lo[near], hi[near], act[near]
-                size = _boxes(P, T)[2]
+                size = float((hi - lo).max(axis=1).mean())
                 return near[_sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))]
     # Cells about twice a typical box: most triangles fall in one to eight.
     return _sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))

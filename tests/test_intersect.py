@@ -82,3 +82,20 @@ def test_posed_face_matches_pymeshlab_faces():
         mine = np.zeros(rig.mesh.n_faces, dtype=bool)
         mine[tri_face[keep][triangle_pairs(P, tri[keep]).ravel()]] = True
         np.testing.assert_array_equal(mine, self_intersecting_faces(rig.mesh, P, faces=skin))
+
+
+def test_bad_input_is_refused_by_name():
+    # The compiled loops do not check bounds, so this is the only guard.
+    from facerig.errors import MeshError
+    P, T = _soup(n=20)
+    for bad in (np.nan, np.inf):
+        Q = P.copy()
+        Q[7, 2] = bad
+        with pytest.raises(MeshError, match="triangle 2: point 7 has a non-finite coordinate"):
+            triangle_pairs(Q, T)
+    with pytest.raises(MeshError, match="triangle 19 refers to point 60, but there are 60 points"):
+        triangle_pairs(P, T + 1)
+    with pytest.raises(MeshError, match=r"triangles must be a \(T, 3\) array"):
+        triangle_pairs(P, T[:, :2])
+    with pytest.raises(MeshError, match=r"points must be an \(N, 3\) array"):
+        triangle_pairs(P[:, :2], T)
