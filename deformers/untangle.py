@@ -13,7 +13,7 @@ by a ring instead, since a local fixed point holds it. It stops when nothing
 new crosses, or after ``patience`` rounds without a new best, and returns the
 round with the fewest new crossings: never worse than the pose. Each round
 changes only what still crosses, so the fix stays local: on the ICT face
-rig's library it moves points by 0.1 mouth half-widths at most.
+rig's library it moves points by 0.034 mouth half-widths at most.
 
 Skin that already crosses at rest is the sculpt's own (a mouth corner whose
 lips overlap); sliding one of those layers along the other would spread
@@ -109,16 +109,13 @@ class Untangle:
         self.ties = self._ties()
 
     def _graph(self) -> sp.csr_matrix:
-        """Point adjacency over the tested faces."""
+        """Point adjacency: the mesh's edges between points of tested faces."""
         n = self.mesh.n_points
-        t = self.tri
-        rows = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
-        cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
-        A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        A = ((A + A.T) > 0).astype(np.float64)
-        A.setdiag(0.0)
-        A.eliminate_zeros()
-        return A.tocsr()
+        used = np.zeros(n, dtype=bool)
+        used[self.tri.ravel()] = True
+        e = self.mesh.edges
+        e = e[used[e].all(axis=1)]
+        return sp.csr_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
 
     def _ties(self) -> np.ndarray:
         """Pairs (i, j) of points of faces crossing at rest and other points within a mean edge."""
@@ -183,6 +180,9 @@ class Untangle:
         P = np.asarray(points, dtype=np.float64)
         if P.shape != self.rest.shape:
             raise RigError(f"Untangle: expected {self.rest.shape} points, got shape {P.shape}")
+        if not np.isfinite(P).all():
+            raise RigError(f"Untangle: point {int(np.flatnonzero(~np.isfinite(P).all(axis=1))[0])} "
+                           "has a non-finite coordinate")
         return P
 
     def _grow(self, region: np.ndarray) -> np.ndarray:

@@ -111,3 +111,7 @@ def test_node_round_trip_and_bad_input():
         Untangle(m, rings=0)
     with pytest.raises(RigError, match="expected"):
         Untangle(m).apply(m.points[:-1])
+    P = np.array(m.points)
+    P[17, 0] = np.nan
+    with pytest.raises(RigError, match="point 17 has a non-finite coordinate"):
+        Untangle(m).apply(P)
