@@ -63,7 +63,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from facerig.errors import MeshError, RigError
-from facerig.graph import Node, Port, context_mesh, loading, register_node
+from facerig.graph import Node, Port, context_mesh, is_real_number, loading, register_node
 from facerig.mesh import PolyMesh, cross_rows
 
 #: Face flags: upper lip, lower lip, inner wall (behind the seam), tested lip
@@ -144,9 +144,9 @@ class LipContact:
         if flags.shape != (mesh.n_faces,) or (flags.size and not np.issubdtype(flags.dtype, np.integer)):
             raise RigError(f"flags must be {mesh.n_faces} integers (one per face), got {flags.dtype} "
                            f"array of shape {flags.shape}")
+
         def number(name, x, zero_ok=False):
-            if isinstance(x, bool) or not isinstance(x, (int, float, np.number)) or not np.isfinite(x) \
-                    or x < 0 or (x == 0 and not zero_ok):
+            if not is_real_number(x) or not np.isfinite(x) or x < 0 or (x == 0 and not zero_ok):
                 raise RigError(f"{name} must be a finite {'non-negative' if zero_ok else 'positive'} "
                                f"number, got {x!r}")
         number("depth", depth)

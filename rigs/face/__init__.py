@@ -53,7 +53,8 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     untangle : bool
         End the graph with the untangle node (:mod:`deformers.untangle`),
         which relaxes skin a pose folds through itself. It tests the moved
-        skin for crossings every pose (about 7 ms on the ICT head).
+        skin for crossings every pose (8–10 ms on the ICT head; 20–50 ms
+        where it relaxes a fold).
 
     Returns
     -------

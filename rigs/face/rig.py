@@ -2,9 +2,9 @@
 
 ::
 
-    NetMaps ──► Remap (jaw, lip reach, sides, upper) ──► MouthPoser ──► ProfileMover ──► FaceOutput ──► LipContact
-       │                                 JawNode ──────────┘   (skinned curvenet)           ▲
-       └──► Parametrize (maps on the mesh) ──► Remap (gate) ───────────────────────────────┘
+    NetMaps ──► Remap (jaw, reaches, sides, upper, surface) ──► MouthPoser ──► ProfileMover ──► FaceOutput ──► LipContact ──► Untangle
+       │                                 JawNode ─────────────────┘   (skinned curvenet)           ▲
+       └──► Parametrize (maps on the mesh) ──► Remap (gate) ──────────────────────────────────────┘
 
 Controls are graph inputs: the jaw channels drive a :class:`deformers.skin.JawNode`
 whose transform skins the curvenet's control points; lip and corner controls
@@ -492,8 +492,8 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     if untangle:
         # Corner pulls and jaw shears can still fold the skin through itself
         # (most of all at corners whose lips already cross at rest).
-        skin = mesh.face_components == mesh.components[metadata["seam_upper"][0]]
-        g.add(UntangleNode(Untangle(mesh, skin)), "untangle")
+        skin_faces = mesh.face_components == mesh.components[metadata["seam_upper"][0]]
+        g.add(UntangleNode(Untangle(mesh, skin_faces)), "untangle")
         g.connect(output, "untangle.posed")
         output = "untangle.points"
     control_inputs = {"jaw_open": ["jaw.open"], "jaw_side": ["jaw.side"], "jaw_forward": ["jaw.forward"],
