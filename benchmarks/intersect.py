@@ -86,20 +86,20 @@ def random_poses(rig, count: int, seed: int = 0) -> dict:
     tri, tri_face = m.triangles
     T, T_face = tri[skin[tri_face]], tri_face[skin[tri_face]]
 
-    def self_intersecting_faces(mesh, P, faces=None):
-        hit = np.zeros(mesh.n_faces, dtype=bool)
+    def crossing_faces(P):
+        hit = np.zeros(m.n_faces, dtype=bool)
         hit[T_face[_pymeshlab(P, T)]] = True
         return hit
 
-    rest = self_intersecting_faces(m, m.points)
+    rest = crossing_faces(m.points)
     rng = np.random.default_rng(seed)
     controls = list(rig.controls.values())
     before = after = worst = 0
     for _ in range(count):
         pick = rng.choice(len(controls), size=rng.integers(2, 6), replace=False)
         P = rig.pose(**{controls[i].name: float(rng.uniform(controls[i].min, controls[i].max)) for i in pick})
-        n0 = (self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin) & ~rest).sum()
-        n1 = (self_intersecting_faces(m, P, faces=skin) & ~rest).sum()
+        n0 = (crossing_faces(rig.graph.get("contact.points")) & ~rest).sum()
+        n1 = (crossing_faces(P) & ~rest).sum()
         before, after, worst = before + (n0 > 0), after + (n1 > 0), max(worst, int(n1))
     return {"count": count, "before": int(before), "after": int(after), "worst": worst}
 
