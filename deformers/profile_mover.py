@@ -297,9 +297,10 @@ class _NetFrames:
         self.cross_from_v = self.cross_from_m = sp.csr_matrix((nb, nb))
         if nb:
             self._set_rest(X, flat)
-        rest_n = self.evaluate(X)[2]
+        # One rest evaluation gives both references; a span's end mismatch does
+        # not depend on the reference perpendiculars it is measured against.
+        _, _, rest_n, _, self.rest_theta = self._kernel(X)
         self.rest_ref = np.ascontiguousarray(rest_n[:, rank[order]])
-        self.rest_theta = self._kernel(X)[4]
         bad = ~np.isfinite(rest_n).all(axis=0)
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
