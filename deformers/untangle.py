@@ -165,8 +165,11 @@ class Untangle:
         (F,) bool array
         """
         P = self._check(points)
-        moved = (P != self.rest).any(axis=1)
-        return self._new(P, moved[self.tri].any(axis=1))
+        return self._new(P, self._moved(P))
+
+    def _moved(self, P) -> np.ndarray:
+        """Triangles with a point off its rest position: only those can cross anew."""
+        return (P != self.rest).any(axis=1)[self.tri].any(axis=1)
 
     def _new(self, P, active) -> np.ndarray:
         pairs = triangle_pairs(P, self.tri, active)
@@ -204,10 +207,9 @@ class Untangle:
             ``points`` itself (as a new array) where nothing new crosses.
         """
         P = self._check(points).copy()
-        moved = (P != self.rest).any(axis=1)
-        if not moved.any():
+        active = self._moved(P)
+        if not active.any():
             return P
-        active = moved[self.tri].any(axis=1)
         bad = self._new(P, active)
         if not bad.any():
             return P
