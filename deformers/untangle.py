@@ -43,13 +43,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from facerig.errors import RigError
 from facerig.graph import Node, Port, context_mesh, loading, register_node
-from facerig.intersect import triangle_pairs
+from facerig.intersect import MovingPairs, incidence, touching, triangle_pairs
 from facerig.mesh import PolyMesh
 
 
@@ -107,6 +108,16 @@ class Untangle:
         self._degree = np.asarray(self.graph.sum(axis=1), dtype=np.float64).ravel()
         self._tie_length = mesh.mean_edge_length()
         self.ties = self._ties()
+        self._ptr, self._tris = incidence(self.tri, mesh.n_points)
+        g = self.graph
+        self._csr = (g.indptr.astype(np.int64), g.indices.astype(np.int64), g.data.astype(np.float64))
+        # Per point, the other end of each tie: ties where it is the first end, then
+        # where it is the second, each in the ties' order (the order _smooth adds them in).
+        t = self.ties
+        ends, other = np.r_[t[:, 0], t[:, 1]], np.r_[t[:, 1], t[:, 0]]
+        order = np.argsort(ends, kind="stable")
+        self._tie_ptr = np.searchsorted(ends[order], np.arange(mesh.n_points + 1)).astype(np.int64)
+        self._tie_other = other[order].astype(np.int64)
 
     def _graph(self) -> sp.csr_matrix:
         """Point adjacency: the mesh's edges between points of tested faces."""
@@ -136,22 +147,8 @@ class Untangle:
         Neighbours are the mesh's and, for tied points, the other end of each
         tie still in contact (a mean edge apart at most).
         """
-        total = self.graph[r] @ D
-        count = self._degree[r].copy()
-        t = self.ties
-        if len(t):
-            at = np.full(len(D), -1)
-            at[r] = np.arange(len(r))
-            t = t[(at[t[:, 0]] >= 0) | (at[t[:, 1]] >= 0)]
-            gap = (self.rest[t[:, 0]] + D[t[:, 0]]) - (self.rest[t[:, 1]] + D[t[:, 1]])
-            t = t[np.einsum("ij,ij->i", gap, gap) <= self._tie_length ** 2]
-            for a, b in ((t[:, 0], t[:, 1]), (t[:, 1], t[:, 0])):
-                k = at[a] >= 0
-                np.add.at(total, at[a[k]], D[b[k]])
-                np.add.at(count, at[a[k]], 1.0)
-        # Half-way: a full step overshoots where two layers pull each other,
-        # and oscillates instead of settling.
-        D[r] += 0.5 * (total / np.maximum(count, 1.0)[:, None] - D[r])
+        _smooth(D, np.ascontiguousarray(r, dtype=np.int64), *self._csr, self._degree, self._tie_ptr,
+                self._tie_other, self.rest, self._tie_length ** 2)
 
     def crossing(self, points) -> np.ndarray:
         """Faces that intersect another in ``points`` and did not at rest, or that cross one that did.
@@ -169,10 +166,15 @@ class Untangle:
 
     def _moved(self, P) -> np.ndarray:
         """Triangles with a point off its rest position: only those can cross anew."""
-        return (P != self.rest).any(axis=1)[self.tri].any(axis=1)
+        out = np.zeros(len(self.tri), dtype=bool)
+        touching(np.flatnonzero((P != self.rest).any(axis=1)), self._ptr, self._tris, out)
+        return out
 
     def _new(self, P, active) -> np.ndarray:
-        pairs = triangle_pairs(P, self.tri, active)
+        return self._faces(triangle_pairs(P, self.tri, active))
+
+    def _faces(self, pairs) -> np.ndarray:
+        """Faces of crossing triangle pairs, but pairs of faces that both cross at rest."""
         f = self.tri_face[pairs]
         f = f[~(self.rest_faces[f[:, 0]] & self.rest_faces[f[:, 1]])]
         out = np.zeros(self.mesh.n_faces, dtype=bool)
@@ -189,9 +191,8 @@ class Untangle:
         return P
 
     def _grow(self, region: np.ndarray) -> np.ndarray:
-        for _ in range(self.rings):
-            region = region | (self.graph @ region.astype(np.float64) > 0)
-        return region
+        """``region`` and ``rings`` rings of points around it."""
+        return _grow(region, self._csr[0], self._csr[1], self.rings)
 
     def apply(self, points) -> np.ndarray:
         """The posed points with their new self-intersections relaxed.
@@ -214,6 +215,8 @@ class Untangle:
         if not bad.any():
             return P
         D = P - self.rest
+        # The rounds re-test only what they move: pairs of unmoved triangles keep their answer.
+        tester = MovingPairs(self.rest + D, self.tri)
         region = np.zeros(len(P), dtype=bool)
         left = np.inf
         # Scored as the faces crossing now that did not at rest.
@@ -224,10 +227,15 @@ class Untangle:
             if bad.sum() < left:
                 region = np.zeros(len(P), dtype=bool)
             left = bad.sum()
-            region[self.mesh.face_indices[bad[self.mesh.corner_face]]] = True
+            m = self.mesh
+            region[m.face_indices[_corners(np.flatnonzero(bad), m.face_offsets)]] = True
             region = self._grow(region)
-            self._smooth(D, np.flatnonzero(region))
-            bad = self._new(self.rest + D, region[self.tri].any(axis=1) | bad[self.tri_face])
+            r = np.flatnonzero(region)
+            self._smooth(D, r)
+            tester.move(r, self.rest[r] + D[r])
+            active = bad[self.tri_face]
+            touching(r, self._ptr, self._tris, active)
+            bad = self._faces(tester.pairs(active))
             score = int((bad & ~self.rest_faces).sum())
             if score < best:
                 best, best_D, since = score, D.copy(), 0
@@ -238,6 +246,59 @@ class Untangle:
             if not best or since >= self.patience:
                 break
         return self.rest + best_D
+
+
+@numba.njit(cache=True)
+def _smooth(D, r, ptr, idx, val, degree, tie_ptr, tie_other, rest, reach2):
+    """Damped Jacobi step on points ``r``: every new value from the old ones.
+
+    Sums in the order of a sparse product over the rows ``r`` followed by
+    the ties, so the result is the same to the last bit as that product.
+    """
+    total = np.zeros((len(r), 3))
+    count = np.empty(len(r))
+    for k in range(len(r)):
+        i = r[k]
+        for e in range(ptr[i], ptr[i + 1]):
+            j = idx[e]
+            for c in range(3):
+                total[k, c] += val[e] * D[j, c]
+        count[k] = degree[i]
+        for e in range(tie_ptr[i], tie_ptr[i + 1]):
+            j = tie_other[e]
+            g0 = (rest[i, 0] + D[i, 0]) - (rest[j, 0] + D[j, 0])
+            g1 = (rest[i, 1] + D[i, 1]) - (rest[j, 1] + D[j, 1])
+            g2 = (rest[i, 2] + D[i, 2]) - (rest[j, 2] + D[j, 2])
+            # A tie holds while its ends stay in contact.
+            if g0 * g0 + g1 * g1 + g2 * g2 <= reach2:
+                for c in range(3):
+                    total[k, c] += D[j, c]
+                count[k] += 1.0
+    for k in range(len(r)):
+        i = r[k]
+        n = max(count[k], 1.0)
+        for c in range(3):
+            # Half-way: a full step overshoots where two layers pull each other,
+            # and oscillates instead of settling.
+            D[i, c] += 0.5 * (total[k, c] / n - D[i, c])
+
+
+@numba.njit(cache=True)
+def _grow(region, ptr, idx, rings):
+    out = region.copy()
+    for _ in range(rings):
+        now = np.flatnonzero(out)
+        for i in now:
+            for e in range(ptr[i], ptr[i + 1]):
+                out[idx[e]] = True
+    return out
+
+
+def _corners(faces: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Corner (face_indices) positions of ``faces``."""
+    start, stop = offsets[faces], offsets[faces + 1]
+    n = stop - start
+    return np.repeat(start - np.r_[0, np.cumsum(n)[:-1]], n) + np.arange(n.sum())
 
 
 @register_node

@@ -265,19 +265,9 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
     >>> triangle_pairs(P, np.array([[0, 1, 2], [1, 3, 2]])).shape   # neighbours
     (0, 2)
     """
-    P = np.ascontiguousarray(points, dtype=np.float64)
-    T = np.ascontiguousarray(triangles, dtype=np.int64)
-    # The compiled loops do not check bounds: bad input is refused here.
-    if P.ndim != 2 or P.shape[1] != 3:
-        raise MeshError(f"points must be an (N, 3) array, got shape {P.shape}")
-    if T.ndim != 2 or T.shape[1] != 3:
-        raise MeshError(f"triangles must be a (T, 3) array, got shape {T.shape}")
+    P, T = _checked(points, triangles)
     if len(T) < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    out = (T < 0) | (T >= len(P))
-    if out.any():
-        t = int(np.flatnonzero(out.any(axis=1))[0])
-        raise MeshError(f"triangle {t} refers to point {int(T[t][out[t]][0])}, but there are {len(P)} points")
     lo, hi, size, extent, bad = _boxes(P, T)
     if bad >= 0:
         p = int(T[bad][~np.isfinite(P[T[bad]]).all(axis=1)][0])
@@ -303,6 +293,337 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
     return _sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))
 
 
+def _checked(points, triangles) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous float64 points and int64 triangles; the compiled loops do not check
+    bounds, so bad input is refused here."""
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    T = np.ascontiguousarray(triangles, dtype=np.int64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise MeshError(f"points must be an (N, 3) array, got shape {P.shape}")
+    if T.ndim != 2 or T.shape[1] != 3:
+        raise MeshError(f"triangles must be a (T, 3) array, got shape {T.shape}")
+    out = (T < 0) | (T >= len(P))
+    if out.any():
+        t = int(np.flatnonzero(out.any(axis=1))[0])
+        raise MeshError(f"triangle {t} refers to point {int(T[t][out[t]][0])}, but there are {len(P)} points")
+    return P, T
+
+
 def _sorted(found) -> np.ndarray:
     pairs = np.array(found, dtype=np.int64).reshape(-1, 2)
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+@numba.njit(cache=True, inline="always")
+def _bucket(key, m):
+    """Hash bucket of a cell key among ``m`` (a power of two): Fibonacci hashing."""
+    return ((key * 0x9E3779B97F4A7C15) & 0x7FFFFFFFFFFFFFFF) >> 20 & (m - 1)
+
+
+@numba.njit(cache=True)
+def _cells(lo, hi, level, h0, levels):
+    """Grids of boxes ``lo``/``hi``, box k in the grid of cells h0 2^level[k].
+
+    Returns per grid its origin, dims (0: empty) and first key; per box its
+    low cell; and the (key, box) entries in hash buckets of their key (bucket
+    b holds entries ``start[b]:start[b + 1]``), keys of one grid following the
+    previous grid's.
+    """
+    n = len(lo)
+    o = np.full((levels, 3), np.inf)
+    top = np.full((levels, 3), -np.inf)
+    for t in range(n):
+        for k in range(3):
+            o[level[t], k] = min(o[level[t], k], lo[t, k])
+            top[level[t], k] = max(top[level[t], k], hi[t, k])
+    d = np.zeros((levels, 3), dtype=np.int64)
+    base = np.zeros(levels + 1, dtype=np.int64)
+    for v in range(levels):
+        if o[v, 0] <= top[v, 0]:
+            h = h0 * 2.0 ** v
+            for k in range(3):
+                d[v, k] = int((top[v, k] - o[v, k]) / h) + 1
+        base[v + 1] = base[v] + d[v, 0] * d[v, 1] * d[v, 2]
+    clo = np.empty((n, 3), dtype=np.int64)
+    chi = np.empty((n, 3), dtype=np.int64)
+    count = 0
+    for t in range(n):
+        v = level[t]
+        h = h0 * 2.0 ** v
+        for k in range(3):
+            clo[t, k] = int((lo[t, k] - o[v, k]) / h)
+            chi[t, k] = min(int((hi[t, k] - o[v, k]) / h), d[v, k] - 1)
+        count += (chi[t, 0] - clo[t, 0] + 1) * (chi[t, 1] - clo[t, 1] + 1) * (chi[t, 2] - clo[t, 2] + 1)
+    keys = np.empty(count, dtype=np.int64)
+    owner = np.empty(count, dtype=np.int64)
+    e = 0
+    for t in range(n):
+        v = level[t]
+        for x in range(clo[t, 0], chi[t, 0] + 1):
+            for y in range(clo[t, 1], chi[t, 1] + 1):
+                for z in range(clo[t, 2], chi[t, 2] + 1):
+                    keys[e] = base[v] + (x * d[v, 1] + y) * d[v, 2] + z
+                    owner[e] = t
+                    e += 1
+    # Entries by a hash of their cell (a counting sort over about as many
+    # buckets as entries), so sparse grids cost no more than dense ones.
+    m = 1
+    while m < count:
+        m *= 2
+    start = np.zeros(m + 1, dtype=np.int64)
+    for e in range(count):
+        start[_bucket(keys[e], m) + 1] += 1
+    for c in range(m):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    sk = np.empty(count, dtype=np.int64)
+    so = np.empty(count, dtype=np.int64)
+    for e in range(count):
+        c = _bucket(keys[e], m)
+        sk[fill[c]] = keys[e]
+        so[fill[c]] = owner[e]
+        fill[c] += 1
+    return o, d, base, clo, start, sk, so
+
+
+@numba.njit(cache=True)
+def _query(P, T, queries, qlo, qhi, is_act, skip, gid, glo, ghi, h0, o, d, base, gclo, start, keys, owner):
+    """The intersecting pairs (query triangle, grid triangle) whose boxes overlap.
+
+    The grids' entries are local indices (triangle ``gid[g]``, box ``glo[g]``,
+    ``ghi[g]``, low cell ``gclo[g]``); triangles flagged in ``skip`` are
+    passed over, and so are active partners of a lower index, whose own
+    query finds the pair.
+    """
+    out = []
+    c0 = np.empty(3, dtype=np.int64)
+    c1 = np.empty(3, dtype=np.int64)
+    for a in queries:
+        for v in range(len(d)):
+            if d[v, 0] == 0:
+                continue
+            h = h0 * 2.0 ** v
+            empty = False
+            for k in range(3):
+                c0[k] = int(np.floor((qlo[a, k] - o[v, k]) / h))
+                c1[k] = int(np.floor((qhi[a, k] - o[v, k]) / h))
+                if c1[k] < 0 or c0[k] >= d[v, k]:
+                    empty = True
+            if empty:
+                continue
+            for x in range(max(c0[0], 0), min(c1[0], d[v, 0] - 1) + 1):
+                for y in range(max(c0[1], 0), min(c1[1], d[v, 1] - 1) + 1):
+                    for z in range(max(c0[2], 0), min(c1[2], d[v, 2] - 1) + 1):
+                        key = base[v] + (x * d[v, 1] + y) * d[v, 2] + z
+                        b = _bucket(key, len(start) - 1)
+                        for e in range(start[b], start[b + 1]):
+                            if keys[e] != key:
+                                continue
+                            g = owner[e]
+                            j = gid[g]
+                            if j == a or skip[j] or (is_act[j] and j < a):
+                                continue
+                            if (glo[g, 0] > qhi[a, 0] or qlo[a, 0] > ghi[g, 0] or glo[g, 1] > qhi[a, 1]
+                                    or qlo[a, 1] > ghi[g, 1] or glo[g, 2] > qhi[a, 2] or qlo[a, 2] > ghi[g, 2]):
+                                continue
+                            # Once per pair: in the cell of the overlap's lowest corner.
+                            if (max(c0[0], gclo[g, 0]) != x or max(c0[1], gclo[g, 1]) != y
+                                    or max(c0[2], gclo[g, 2]) != z):
+                                continue
+                            if _intersect(P, T, a, j):
+                                out.append((min(a, j), max(a, j)))
+    return out
+
+
+@numba.njit(cache=True)
+def _refresh(P, T, tris, lo, hi):
+    """Boxes of triangles ``tris`` from the current points, in place."""
+    for t in tris:
+        for k in range(3):
+            a, b, c = P[T[t, 0], k], P[T[t, 1], k], P[T[t, 2], k]
+            lo[t, k] = min(a, b, c)
+            hi[t, k] = max(a, b, c)
+
+
+@numba.njit(cache=True)
+def incidence(T, n):
+    """Point → triangle incidence of triangles ``T`` over ``n`` points, as CSR (ptr, triangles).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ptr, tris = incidence(np.array([[0, 1, 2], [1, 2, 3]]), 4)
+    >>> tris[ptr[1]:ptr[2]].tolist()
+    [0, 1]
+    """
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for t in range(len(T)):
+        for k in range(3):
+            ptr[T[t, k] + 1] += 1
+    for p in range(n):
+        ptr[p + 1] += ptr[p]
+    fill = ptr[:-1].copy()
+    tris = np.empty(3 * len(T), dtype=np.int64)
+    for t in range(len(T)):
+        for k in range(3):
+            tris[fill[T[t, k]]] = t
+            fill[T[t, k]] += 1
+    return ptr, tris
+
+
+@numba.njit(cache=True)
+def touching(points, ptr, tris, flag):
+    """Flag the triangles around ``points`` (incidence ``ptr``/``tris``) in ``flag``; return the newly flagged.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ptr, tris = incidence(np.array([[0, 1, 2], [1, 2, 3], [3, 4, 5]]), 6)
+    >>> flag = np.zeros(3, dtype=np.bool_)
+    >>> touching(np.array([1]), ptr, tris, flag).tolist(), flag.tolist()
+    ([0, 1], [True, True, False])
+    """
+    new = []
+    for p in points:
+        for e in range(ptr[p], ptr[p + 1]):
+            t = tris[e]
+            if not flag[t]:
+                flag[t] = True
+                new.append(t)
+    return np.array(new, dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def _levels(lo, hi, h0):
+    """The grid of each box: sizes in (h/2, h] go to the grid of cells h = h0 2^k, so a box
+    touches at most 8 cells and a cell holds a few boxes, however unequal the mesh's
+    triangles (a dense mouth beside a coarse scalp)."""
+    out = np.zeros(len(lo), dtype=np.int64)
+    for t in range(len(lo)):
+        size = max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
+        h = h0
+        while size > h:
+            h *= 2.0
+            out[t] += 1
+    return out
+
+
+class MovingPairs:
+    """Triangle pairs of one mesh, re-tested as some of its points move.
+
+    Built once on a pose: grids of every triangle's box (one per size class).
+    After :meth:`move` changes some points, :meth:`pairs` tests only pairs
+    with an active triangle, against the built grids for triangles that kept
+    their points and against grids rebuilt from the moved ones. The answer is
+    :func:`triangle_pairs` of the current points, exactly (the same pair test
+    on the same pairs), at a cost that grows with the triangles moved and
+    tested, not with the mesh.
+
+    Parameters
+    ----------
+    points : (N, 3) float array
+    triangles : (T, 3) int array
+
+    Raises
+    ------
+    MeshError
+        As :func:`triangle_pairs`.
+
+    Example
+    -------
+    Two crossing triangles, then one moved away:
+
+    >>> import numpy as np
+    >>> P = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0.5, 0.5, -1], [0.5, 0.5, 1], [3, 3, 0]], float)
+    >>> m = MovingPairs(P, np.array([[0, 1, 2], [3, 4, 5]]))
+    >>> m.pairs(np.array([True, False])).tolist()
+    [[0, 1]]
+    >>> m.move(np.array([3, 4]), P[[3, 4]] + [0, 0, 5])
+    >>> m.pairs(np.array([False, True])).tolist()
+    []
+    """
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray):
+        P, T = _checked(points, triangles)
+        self.points, self.triangles = P.copy(), T
+        if len(T):
+            lo, hi, _, _, bad = _boxes(P, T)
+        else:
+            lo, hi, bad = np.zeros((0, 3)), np.zeros((0, 3)), -1
+        if bad >= 0:
+            p = int(T[bad][~np.isfinite(P[T[bad]]).all(axis=1)][0])
+            raise MeshError(f"triangle {bad}: point {p} has a non-finite coordinate")
+        size = (hi - lo).max(axis=1)
+        # The finest cells: a tenth of the triangles are smaller.
+        self._h0 = max(float(np.partition(size, len(size) // 10)[len(size) // 10]) if len(T) else 1.0, 1e-300)
+        # Each triangle keeps its grid level as it moves: a grown box only touches more cells.
+        self._level = _levels(lo, hi, self._h0) if len(T) else np.zeros(0, dtype=np.int64)
+        self._n_levels = int(self._level.max()) + 1 if len(T) else 1
+        self._ids = np.arange(len(T))
+        self._grid = (self._ids, lo, hi, self._h0, *_cells(lo, hi, self._level, self._h0, self._n_levels))
+        self._lo, self._hi = lo.copy(), hi.copy()
+        # Point → triangle incidence, to find the triangles a move touches.
+        self._ptr, self._tris = incidence(T, len(P))
+        self._moved = np.zeros(len(T), dtype=np.bool_)
+        self._moved_list = np.zeros(0, dtype=np.int64)
+        self._none = np.zeros(len(T), dtype=np.bool_)
+
+    def move(self, index: np.ndarray, points: np.ndarray) -> None:
+        """Set ``points[k]`` as the position of point ``index[k]``.
+
+        Parameters
+        ----------
+        index : (K,) int array
+        points : (K, 3) float array
+
+        Raises
+        ------
+        MeshError
+            For an index out of range, a shape mismatch or a non-finite coordinate.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        X = np.asarray(points, dtype=np.float64)
+        if index.ndim != 1 or X.shape != (len(index), 3):
+            raise MeshError(f"move needs K indices and (K, 3) points, got shapes {index.shape} and {X.shape}")
+        if len(index) and (index.min() < 0 or index.max() >= len(self.points)):
+            raise MeshError(f"move: point index out of range 0..{len(self.points) - 1}")
+        if not np.isfinite(X).all():
+            raise MeshError(f"move: point {int(index[~np.isfinite(X).all(axis=1)][0])} has a non-finite coordinate")
+        self.points[index] = X
+        new = touching(index, self._ptr, self._tris, self._moved)
+        if len(new):
+            self._moved_list = np.concatenate([self._moved_list, new])
+        _refresh(self.points, self.triangles, self._moved_list, self._lo, self._hi)
+
+    def pairs(self, active: np.ndarray) -> np.ndarray:
+        """Intersecting pairs with at least one active triangle, at the current points.
+
+        Parameters
+        ----------
+        active : (T,) bool array
+
+        Returns
+        -------
+        (K, 2) int64 array
+            Triangle indices ``i < j``, sorted, as :func:`triangle_pairs`.
+
+        Raises
+        ------
+        MeshError
+            For an ``active`` mask of the wrong length.
+        """
+        act = np.asarray(active, dtype=np.bool_)
+        if act.shape != (len(self.triangles),):
+            raise MeshError(f"active must have one flag per triangle ({len(self.triangles)}), got shape {act.shape}")
+        q = np.flatnonzero(act)
+        if not len(q):
+            return np.zeros((0, 2), dtype=np.int64)
+        P, T, m = self.points, self.triangles, self._moved_list
+        # Unmoved partners from the built grids (moved ones skipped: their boxes
+        # there are stale), moved ones from grids of their current boxes.
+        found = _query(P, T, q, self._lo, self._hi, act, self._moved, *self._grid)
+        if len(m):
+            lo, hi = self._lo[m], self._hi[m]
+            found += _query(P, T, q, self._lo, self._hi, act, self._none, m, lo, hi, self._h0,
+                            *_cells(lo, hi, self._level[m], self._h0, self._n_levels))
+        return _sorted(found)

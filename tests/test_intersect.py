@@ -4,7 +4,8 @@ import igl
 import numpy as np
 import pytest
 
-from facerig.intersect import triangle_pairs
+from facerig.errors import MeshError
+from facerig.intersect import MovingPairs, triangle_pairs
 from tests.conftest import grid_mesh, self_intersecting_faces
 
 
@@ -99,3 +100,45 @@ def test_bad_input_is_refused_by_name():
         triangle_pairs(P, T[:, :2])
     with pytest.raises(MeshError, match=r"points must be an \(N, 3\) array"):
         triangle_pairs(P[:, :2], T)
+
+
+def test_moving_pairs_equal_a_fresh_test_after_every_move():
+    # A folded sheet of very unequal triangles (a fine patch beside coarse
+    # ones, so several grid levels), its points moved in patches: after every
+    # move the answer is triangle_pairs of the current points.
+    m = grid_mesh(40, 40, "tri", jitter=0.2)
+    P = m.points.copy()
+    x, y = P[:, 0], P[:, 1]
+    P[:, :2] = np.where((x < 0.3)[:, None], P[:, :2] * [0.3, 1.0], P[:, :2])
+    b = np.exp(-((x - 0.5) ** 2 + (y - 0.5) ** 2) / 0.02)
+    P += np.stack([-0.25 * b * (x > 0.5), 0 * x, 0.04 * np.sin(40 * x) * b], axis=1)
+    T, _ = m.triangles
+    mp = MovingPairs(P, T)
+    rng = np.random.default_rng(2)
+    seen = 0
+    for step in range(12):
+        centre = P[rng.integers(len(P))]
+        idx = np.flatnonzero(np.linalg.norm(P - centre, axis=1) < rng.uniform(0.05, 0.3))
+        X = P[idx] + rng.normal(scale=0.03, size=(len(idx), 3))
+        P[idx] = X
+        mp.move(idx, X)
+        active = rng.random(len(T)) < 0.2
+        active |= np.isin(T, idx).any(axis=1)
+        got = mp.pairs(active)
+        np.testing.assert_array_equal(got, triangle_pairs(P, T, active))
+        seen += len(got)
+    assert seen > 100
+    assert len(mp.pairs(np.zeros(len(T), dtype=bool))) == 0
+
+
+def test_moving_pairs_bad_input():
+    P, T = _soup(20)
+    mp = MovingPairs(P, T)
+    with pytest.raises(MeshError, match="one flag per triangle"):
+        mp.pairs(np.ones(3, dtype=bool))
+    with pytest.raises(MeshError, match="out of range"):
+        mp.move(np.array([len(P)]), np.zeros((1, 3)))
+    with pytest.raises(MeshError, match="point 4 has a non-finite"):
+        mp.move(np.array([4]), np.full((1, 3), np.nan))
+    with pytest.raises(MeshError, match="refers to point"):
+        MovingPairs(P, T + len(P))

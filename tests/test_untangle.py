@@ -115,3 +115,89 @@ def test_node_round_trip_and_bad_input():
     P[17, 0] = np.nan
     with pytest.raises(RigError, match="point 17 has a non-finite coordinate"):
         Untangle(m).apply(P)
+
+
+def _reference_apply(u, points):
+    """The untangle rounds as first written: every round re-tests its triangles from
+    scratch (``triangle_pairs``) and smooths with sparse products (``np.add.at`` for ties)."""
+    from facerig.intersect import triangle_pairs
+
+    def new(P, active):
+        f = u.tri_face[triangle_pairs(P, u.tri, active)]
+        f = f[~(u.rest_faces[f[:, 0]] & u.rest_faces[f[:, 1]])]
+        out = np.zeros(u.mesh.n_faces, dtype=bool)
+        out[f.ravel()] = True
+        return out
+
+    def smooth(D, r):
+        total, count, t = u.graph[r] @ D, u._degree[r].copy(), u.ties
+        if len(t):
+            at = np.full(len(D), -1)
+            at[r] = np.arange(len(r))
+            t = t[(at[t[:, 0]] >= 0) | (at[t[:, 1]] >= 0)]
+            gap = (u.rest[t[:, 0]] + D[t[:, 0]]) - (u.rest[t[:, 1]] + D[t[:, 1]])
+            t = t[np.einsum("ij,ij->i", gap, gap) <= u._tie_length ** 2]
+            for a, b in ((t[:, 0], t[:, 1]), (t[:, 1], t[:, 0])):
+                k = at[a] >= 0
+                np.add.at(total, at[a[k]], D[b[k]])
+                np.add.at(count, at[a[k]], 1.0)
+        D[r] += 0.5 * (total / np.maximum(count, 1.0)[:, None] - D[r])
+
+    def grow(region):
+        for _ in range(u.rings):
+            region = region | (u.graph @ region.astype(np.float64) > 0)
+        return region
+
+    P = np.array(points, dtype=np.float64)
+    active = (P != u.rest).any(axis=1)[u.tri].any(axis=1)
+    bad = new(P, active) if active.any() else np.zeros(u.mesh.n_faces, dtype=bool)
+    if not bad.any():
+        return P
+    D, region, left = P - u.rest, np.zeros(len(P), dtype=bool), np.inf
+    best, best_D, since = int((bad & ~u.rest_faces).sum()), D.copy(), 0
+    for _ in range(u.iterations):
+        if bad.sum() < left:
+            region = np.zeros(len(P), dtype=bool)
+        left = bad.sum()
+        region[u.mesh.face_indices[bad[u.mesh.corner_face]]] = True
+        region = grow(region)
+        smooth(D, np.flatnonzero(region))
+        bad = new(u.rest + D, region[u.tri].any(axis=1) | bad[u.tri_face])
+        score = int((bad & ~u.rest_faces).sum())
+        if score < best:
+            best, best_D, since = score, D.copy(), 0
+        else:
+            since += 1
+        if not best or since >= u.patience:
+            break
+    return u.rest + best_D
+
+
+def test_incremental_rounds_match_the_rebuilt_ones_exactly():
+    # The rounds re-test only what they moved (MovingPairs) and smooth in a
+    # compiled kernel; both must give the same points, to the last bit, as
+    # re-testing everything with sparse products.
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+    m = grid_mesh(30, 30, "quad")
+    cases = [(Untangle(m), _folded(m)), (Untangle(m, rings=2, patience=3), _folded(m))]
+    s, n = _crossed_sheets()
+    x, y = s.points[:n, 0], s.points[:n, 1]
+    P = s.points.copy()
+    P[:n, 0] += 0.04 * np.exp(-((x - 0.5) ** 2 + (y - 0.5) ** 2) / 0.05)
+    cases.append((Untangle(s), P))
+    face = default_face(5000)
+    rig = build(face, default_landmarks(face), contact=False, untangle=False)
+    skin = rig.mesh.face_components == rig.mesh.components[rig.metadata["seam_upper"][0]]
+    u = Untangle(rig.mesh, skin)
+    # Poses that fold the built-in face's lips (found by random posing).
+    for pose in ({"upper_lip_raise_r": 0.89, "jaw_side": 0.87, "lip_press": 0.36, "funnel": 0.57, "pucker": 0.32},
+                 {"jaw_open": 0.83, "smile_r": 0.01, "lips_part": 0.37, "lip_stretch_l": 0.08, "lip_press": 0.65},
+                 {"jaw_open": 1.0, "smile_l": 1.0}):
+        cases.append((u, rig.pose(**pose)))
+    moved = 0
+    for u, P in cases:
+        out = u.apply(P)
+        assert np.array_equal(out, _reference_apply(u, P))
+        moved += not np.array_equal(out, P)
+    assert moved >= 5
