@@ -64,6 +64,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from facerig.errors import MeshError, RigError
 from facerig.graph import Node, Port, context_mesh, is_real_number, loading, register_node
+from facerig.intersect import first_hits
 from facerig.mesh import PolyMesh, cross_rows
 
 #: Face flags: upper lip, lower lip, inner wall (behind the seam), tested lip
@@ -184,12 +185,11 @@ class LipContact:
         rest = np.ascontiguousarray(rest[self._pts])
         N = self._normals(rest)
         for p in self._pairs:
-            tree = self._tree(rest, p.tri)
             idx = np.arange(len(p.q))
             p.h0 = np.zeros(len(p.q))
-            hit, h, *_ = self._cast(p, rest, N, tree, p.tri, idx)
+            hit, h, *_ = self._cast(p, rest, N, p.tri, idx)
             p.h0[hit] = h
-            k, t = self._cross(p, rest, tree, p.tri, np.arange(len(p.edges)))[:2]
+            k, t = self._cross(p, rest, p.tri, np.arange(len(p.edges)))[:2]
             p.rest_keys = np.sort(k * len(p.tri) + t)
 
     def _localize(self, tri, n):
@@ -245,18 +245,13 @@ class LipContact:
         t = self._ntri
         return _unit(self._S @ cross_rows(P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]))
 
-    @staticmethod
-    def _tree(P, tri):
-        tree = igl.AABB()
-        tree.init(P, tri)
-        return tree
-
-    def _cast(self, p, P, N, tree, tri, idx):
+    def _cast(self, p, P, N, tri, idx):
         """Point tests of ``p.q[idx]`` against ``tri``: (which, depth, push direction, face, weights)."""
         O = np.ascontiguousarray(P[p.q[idx]])
         # Lips apart: into the point's own lip; walls: out of it.
         D = np.ascontiguousarray(-p.mode * N[self._qi[p.q[idx]]])
-        ti, t, uv = tree.intersect_ray_first(P, tri, O, D)
+        # Only hits within the depth count, so the first of those is all a ray needs.
+        ti, t, uv = first_hits(P, tri, O, D, self.depth)
         k = np.flatnonzero(ti >= 0)
         f = tri[ti[k]]
         nf = _tri_normals(P, f)
@@ -267,14 +262,13 @@ class LipContact:
         w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
         return idx[k], t[k] * np.abs(cos), p.mode * nf, f, w
 
-    def _cross(self, p, P, tree, tri, eidx, eps=1e-6):
+    def _cross(self, p, P, tri, eidx, eps=1e-6):
         """Edges ``p.edges[eidx]`` through a triangle of ``tri``: (edge, triangle index, weights)."""
         a, b = p.edges[eidx, 0], p.edges[eidx, 1]
         d = P[b] - P[a]
         # Start and stop just inside the edge, so faces at its ends do not count.
-        ti, t, uv = tree.intersect_ray_first(P, tri, np.ascontiguousarray(P[a] + eps * d),
-                                             np.ascontiguousarray((1 - 2 * eps) * d))
-        k = np.flatnonzero((ti >= 0) & (t <= 1.0))
+        ti, t, uv = first_hits(P, tri, P[a] + eps * d, (1 - 2 * eps) * d, 1.0)
+        k = np.flatnonzero(ti >= 0)
         return eidx[k], ti[k], np.stack([1 - uv[k, 0] - uv[k, 1], uv[k, 0], uv[k, 1]], axis=1)
 
     def apply(self, points) -> np.ndarray:
@@ -348,13 +342,12 @@ class LipContact:
             if not len(tsel) or not (len(qsel) or len(esel)):
                 continue
             tri = p.tri[tsel]
-            tree = self._tree(P, tri)
-            i, h, g, f, w = self._cast(p, P, N, tree, tri, qsel)
+            i, h, g, f, w = self._cast(p, P, N, tri, qsel)
             v = h - p.h0[i]
             ok = v > 0
             movers, amount, dirs, faces, wts = [p.q[i[ok]]], [v[ok]], [g[ok]], [f[ok]], [w[ok]]
             if len(esel):
-                e, t, we = self._cross(p, P, tree, tri, esel)
+                e, t, we = self._cross(p, P, tri, esel)
                 new = ~np.isin(e * len(p.tri) + tsel[t], p.rest_keys)
                 e, t, we = e[new], t[new], we[new]
                 fe = tri[t]

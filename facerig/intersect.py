@@ -627,3 +627,125 @@ class MovingPairs:
             found += _query(P, T, q, self._lo, self._hi, act, self._none, m, lo, hi, self._h0,
                             *_cells(lo, hi, self._level[m], self._h0, self._n_levels))
         return _sorted(found)
+
+
+@numba.njit(cache=True)
+def _first_hits(P, T, O, D, t_max):
+    n = len(O)
+    ti = np.full(n, -1, dtype=np.int64)
+    tt = np.full(n, np.nan)
+    uv = np.zeros((n, 2))
+    if len(T) == 0 or n == 0:
+        return ti, tt, uv
+    lo = np.empty((len(T), 3))
+    hi = np.empty((len(T), 3))
+    size = 0.0
+    for t in range(len(T)):
+        for k in range(3):
+            a, b, c = P[T[t, 0], k], P[T[t, 1], k], P[T[t, 2], k]
+            lo[t, k] = min(a, b, c)
+            hi[t, k] = max(a, b, c)
+        size += max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
+    h = max(2.0 * size / len(T), 1e-300)
+    o, d, base, clo, start, keys, owner = _cells(lo, hi, np.zeros(len(T), dtype=np.int64), h, 1)
+    m = len(start) - 1
+    c0 = np.empty(3, dtype=np.int64)
+    c1 = np.empty(3, dtype=np.int64)
+    for r in range(n):
+        for k in range(3):
+            e = O[r, k] + t_max * D[r, k]
+            c0[k] = max(int(np.floor((min(O[r, k], e) - o[0, k]) / h)), 0)
+            c1[k] = min(int(np.floor((max(O[r, k], e) - o[0, k]) / h)), d[0, k] - 1)
+        best = np.inf
+        for x in range(c0[0], c1[0] + 1):
+            for y in range(c0[1], c1[1] + 1):
+                for z in range(c0[2], c1[2] + 1):
+                    key = (x * d[0, 1] + y) * d[0, 2] + z
+                    bk = _bucket(key, m)
+                    for e in range(start[bk], start[bk + 1]):
+                        if keys[e] != key:
+                            continue
+                        t = owner[e]
+                        # Möller–Trumbore, both sides.
+                        ox, oy, oz = P[T[t, 0], 0], P[T[t, 0], 1], P[T[t, 0], 2]
+                        e1x, e1y, e1z = P[T[t, 1], 0] - ox, P[T[t, 1], 1] - oy, P[T[t, 1], 2] - oz
+                        e2x, e2y, e2z = P[T[t, 2], 0] - ox, P[T[t, 2], 1] - oy, P[T[t, 2], 2] - oz
+                        dx, dy, dz = D[r, 0], D[r, 1], D[r, 2]
+                        px, py, pz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
+                        det = e1x * px + e1y * py + e1z * pz
+                        scale = ((dx * dx + dy * dy + dz * dz) * (e1x * e1x + e1y * e1y + e1z * e1z)
+                                 * (e2x * e2x + e2y * e2y + e2z * e2z)) ** 0.5
+                        if abs(det) <= 1e-12 * scale:
+                            continue
+                        inv = 1.0 / det
+                        sx, sy, sz = O[r, 0] - ox, O[r, 1] - oy, O[r, 2] - oz
+                        u = inv * (sx * px + sy * py + sz * pz)
+                        if u < 0.0 or u > 1.0:
+                            continue
+                        qx, qy, qz = sy * e1z - sz * e1y, sz * e1x - sx * e1z, sx * e1y - sy * e1x
+                        v = inv * (dx * qx + dy * qy + dz * qz)
+                        if v < 0.0 or u + v > 1.0:
+                            continue
+                        s = inv * (e2x * qx + e2y * qy + e2z * qz)
+                        if s <= 0.0 or s > t_max:
+                            continue
+                        # The nearest hit; of equals, the lowest triangle (a ray through an edge).
+                        if s < best or (s == best and t < ti[r]):
+                            best = s
+                            ti[r] = t
+                            tt[r] = s
+                            uv[r, 0] = u
+                            uv[r, 1] = v
+    return ti, tt, uv
+
+
+def first_hits(points: np.ndarray, triangles: np.ndarray, origins: np.ndarray, directions: np.ndarray,
+               t_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The first triangle each segment ``origin + t direction``, 0 < t <= t_max, meets.
+
+    A grid of the triangles' boxes (cells about twice a typical box) is built
+    per call, so a call costs about its triangles and the cells its segments
+    cross; both faces of a triangle count.
+
+    Parameters
+    ----------
+    points : (N, 3) float array
+    triangles : (T, 3) int array
+    origins, directions : (R, 3) float arrays
+    t_max : float
+        The segments' end, in units of ``directions``.
+
+    Returns
+    -------
+    triangle : (R,) int64 array
+        The triangle met first (−1: none).
+    t : (R,) float array
+        Where (NaN: none).
+    uv : (R, 2) float array
+        Its barycentric coordinates of corners 1 and 2 (corner 0 has 1 − u − v).
+
+    Raises
+    ------
+    MeshError
+        For arrays of the wrong shape, a triangle naming a missing point, a
+        non-finite value or a bad ``t_max``.
+
+    Example
+    -------
+    >>> import numpy as np
+    >>> P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    >>> tri, t, uv = first_hits(P, np.array([[0, 1, 2]]), np.array([[0.2, 0.3, 1.0]]), np.array([[0, 0, -1.0]]), 2.0)
+    >>> tri.tolist(), t.tolist(), uv.round(6).tolist()
+    ([0], [1.0], [[0.2, 0.3]])
+    """
+    P, T = _checked(points, triangles)
+    O = np.ascontiguousarray(origins, dtype=np.float64)
+    D = np.ascontiguousarray(directions, dtype=np.float64)
+    if O.ndim != 2 or O.shape[1] != 3 or D.shape != O.shape:
+        raise MeshError(f"origins and directions must be two (R, 3) arrays, got shapes {O.shape} and {D.shape}")
+    for name, X in (("points", P), ("origins", O), ("directions", D)):
+        if not np.isfinite(X).all():
+            raise MeshError(f"{name}: row {int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])} is not finite")
+    if not np.isfinite(t_max) or t_max <= 0:
+        raise MeshError(f"t_max must be a finite positive number, got {t_max!r}")
+    return _first_hits(P, T, O, D, float(t_max))

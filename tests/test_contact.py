@@ -183,3 +183,63 @@ def test_face_rig_contact_separates_lips_driven_into_each_other():
     after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
     assert before > 20 and after < 0.5 * before
     assert ("contact.points", "untangle.posed") in rig.graph.connections and rig.output == "untangle.points"
+
+
+class _LibiglContact(LipContact):
+    """The contact node as first written: a libigl AABB tree per patch and pass."""
+
+    def _cast(self, p, P, N, tri, idx):
+        import igl
+        tree = igl.AABB()
+        tree.init(P, tri)
+        O = np.ascontiguousarray(P[p.q[idx]])
+        D = np.ascontiguousarray(-p.mode * N[self._qi[p.q[idx]]])
+        ti, t, uv = tree.intersect_ray_first(P, tri, O, D)
+        k = np.flatnonzero(ti >= 0)
+        f = tri[ti[k]]
+        nf = np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]])
+        nf /= np.linalg.norm(nf, axis=1, keepdims=True)
+        cos = (D[k] * nf).sum(axis=1)
+        ok = (p.mode * cos > 0) & (t[k] <= self.depth)
+        k, f, nf, cos, uv = k[ok], f[ok], nf[ok], cos[ok], uv[k[ok]]
+        return idx[k], t[k] * np.abs(cos), p.mode * nf, f, np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], 1)
+
+    def _cross(self, p, P, tri, eidx, eps=1e-6):
+        import igl
+        tree = igl.AABB()
+        tree.init(P, tri)
+        a, b = p.edges[eidx, 0], p.edges[eidx, 1]
+        d = P[b] - P[a]
+        ti, t, uv = tree.intersect_ray_first(P, tri, np.ascontiguousarray(P[a] + eps * d),
+                                             np.ascontiguousarray((1 - 2 * eps) * d))
+        k = np.flatnonzero((ti >= 0) & (t <= 1.0))
+        return eidx[k], ti[k], np.stack([1 - uv[k, 0] - uv[k, 1], uv[k, 0], uv[k, 1]], axis=1)
+
+
+def test_compiled_rays_match_libigl_trees(lips):
+    # facerig.intersect.first_hits replaced libigl's AABB trees (rebuilt per
+    # patch and pass): the same points move, and they agree to round-off
+    # (libigl intersects in single precision).
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+    mesh, flags, pressed, n = lips
+    cases = [(LipContact(mesh, flags, depth=0.3, margin=0.005), pressed, 1.0)]
+    walls, nf, n = _two_sheets(0.06, lower_faces_up=False, upper_faces_up=True)
+    bulged = np.array(walls.points)
+    bulged[:n, 2] += _bump(bulged[:n], 0.12)
+    cases.append((LipContact(walls, np.r_[np.full(nf, UPPER | INNER | WALLS), np.full(nf, UPPER | WALLS)],
+                             depth=0.3, margin=0.005), bulged, 1.0))
+    face = default_face(3000)
+    rig = build(face, default_landmarks(face), untangle=False)
+    c = rig.graph.nodes["contact"].contact
+    for pose in ({"funnel": 1.0}, {"funnel": 0.8, "jaw_side": 0.5}, {"funnel": 1.0, "smile_l": 0.6}):
+        rig.pose(**pose)
+        cases.append((c, rig.graph.get("out.points"), rig.frame.half_width))
+    moved = 0
+    for c, P, scale in cases:
+        ref = _LibiglContact(c.mesh, c.flags, c.depth, c.margin, c.proximity, c.iterations, c.rings)
+        out, want = c.apply(P), ref.apply(P)
+        moved += not np.array_equal(out, P)
+        assert np.array_equal(out != P, want != P)
+        assert np.abs(out - want).max() < 1e-6 * scale
+    assert moved >= 3

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from facerig.errors import MeshError
-from facerig.intersect import MovingPairs, triangle_pairs
+from facerig.intersect import MovingPairs, first_hits, triangle_pairs
 from tests.conftest import grid_mesh, self_intersecting_faces
 
 
@@ -142,3 +142,29 @@ def test_moving_pairs_bad_input():
         mp.move(np.array([4]), np.full((1, 3), np.nan))
     with pytest.raises(MeshError, match="refers to point"):
         MovingPairs(P, T + len(P))
+
+
+def test_first_hits_match_libigl_rays():
+    P, T = _soup(400, seed=11)
+    rng = np.random.default_rng(4)
+    O = rng.uniform(0, 1, (2000, 3))
+    D = rng.normal(size=(2000, 3))
+    tree = igl.AABB()
+    tree.init(P, T)
+    ti, t, uv = tree.intersect_ray_first(P, T, O, D)
+    for t_max in (0.05, 0.3, 10.0):
+        want = np.where((ti >= 0) & (t <= t_max), ti, -1)
+        got, gt, guv = first_hits(P, T, O, D, t_max)
+        k = got >= 0
+        assert 50 < k.sum() and np.array_equal(got, want)
+        # libigl's hits are single precision; ours double.
+        np.testing.assert_allclose(gt[k], t[k], atol=1e-6)
+        np.testing.assert_allclose(guv[k], uv[k], atol=1e-6)
+        assert np.isnan(gt[~k]).all()
+    with pytest.raises(MeshError, match="two \\(R, 3\\) arrays"):
+        first_hits(P, T, O, D[:-1], 1.0)
+    with pytest.raises(MeshError, match="t_max"):
+        first_hits(P, T, O, D, 0.0)
+    O[5, 1] = np.inf
+    with pytest.raises(MeshError, match="origins: row 5"):
+        first_hits(P, T, O, D, 1.0)
