@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, info.
+"""The ``facerig`` command: demo, build, pose, view, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -138,6 +138,42 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from .view import Viewer
+    if args.rig:
+        from rigs.face import load
+        rig = load(args.rig)
+    else:
+        from rigs import default_face, default_landmarks
+        from rigs.face import build
+        _progress("building the rig on the built-in face")
+        mesh = default_face(5000)
+        rig = build(mesh, default_landmarks(mesh))
+    values = {}
+    if args.expression:
+        if args.expression not in rig.expressions:
+            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
+                               f"{', '.join(rig.expressions)}")
+        values.update(rig.expressions[args.expression])
+    values.update(_parse_set(args.set))
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        _progress(f"warning: serving on {args.host}: the page has no authentication; anyone who "
+                  "can reach this address can pose the rig and write into the export folder")
+    viewer = Viewer(rig, host=args.host, port=args.port, export_dir=args.export_dir, values=values)
+    _progress(f"facerig view: {viewer.url} (exports go to {Path(args.export_dir).resolve()}; Ctrl-C stops)")
+    if not args.no_browser:
+        import webbrowser
+        webbrowser.open(viewer.url)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        _progress("stopping")
+    finally:
+        viewer.stop()
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
@@ -162,6 +198,15 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
     q.set_defaults(run=cmd_pose)
+    v = sub.add_parser("view", help="pose a rig in the browser (needs the view extra: viser)")
+    v.add_argument("rig", nargs="?", help="rig file (default: the built-in face)")
+    v.add_argument("--expression")
+    v.add_argument("--set", action="append", metavar="NAME=VALUE")
+    v.add_argument("--port", type=int, default=8080)
+    v.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback only)")
+    v.add_argument("--export-dir", default="facerig-exports", help="where 'export pose' writes")
+    v.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    v.set_defaults(run=cmd_view)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)
