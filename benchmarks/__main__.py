@@ -26,7 +26,8 @@ from .timing import machine, progress
 # Benchmarks owned by others: module, arguments for its main(), result file.
 OTHERS = (("benchmarks.profile_mover", [], "profile_mover.md"),
           ("benchmarks.intersect", [], "intersect.md"),
-          ("benchmarks.load", [], "load.md"))
+          ("benchmarks.load", [], "load.md"),
+          ("benchmarks.view", [], "view.md"))
 BUDGET = 600.0
 
 
