@@ -50,7 +50,7 @@ from scipy.spatial import cKDTree
 
 from facerig.errors import RigError
 from facerig.graph import Node, Port, context_mesh, loading, register_node
-from facerig.intersect import MovingPairs, incidence, touching, triangle_pairs
+from facerig.intersect import MovingPairs, changed_points, incidence, touching, triangle_pairs
 from facerig.mesh import PolyMesh
 
 
@@ -167,7 +167,7 @@ class Untangle:
     def _moved(self, P) -> np.ndarray:
         """Triangles with a point off its rest position: only those can cross anew."""
         out = np.zeros(len(self.tri), dtype=bool)
-        touching(np.flatnonzero((P != self.rest).any(axis=1)), self._ptr, self._tris, out)
+        touching(changed_points(P, self.rest), self._ptr, self._tris, out)
         return out
 
     def _new(self, P, active) -> np.ndarray:
@@ -216,7 +216,7 @@ class Untangle:
             return P
         D = P - self.rest
         # The rounds re-test only what they move: pairs of unmoved triangles keep their answer.
-        tester = MovingPairs(self.rest + D, self.tri)
+        tester = MovingPairs(self.rest + D, self.tri, (self._ptr, self._tris))
         region = np.zeros(len(P), dtype=bool)
         left = np.inf
         # Scored as the faces crossing now that did not at rest.

@@ -287,10 +287,47 @@ def triangle_pairs(points: np.ndarray, triangles: np.ndarray, active: np.ndarray
             near = np.flatnonzero(_near_active(lo, hi, act, max(cell, 1e-300)))
             if len(near) < len(T):
                 T, lo, hi, act = T[near], lo[near], hi[near], act[near]
-                size = float((hi - lo).max(axis=1).mean())
+                size = float(_sizes(lo, hi).mean())
                 return near[_sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))]
     # Cells about twice a typical box: most triangles fall in one to eight.
     return _sorted(_grid_pairs(P, T, act, lo, hi, max(2.0 * size, 1e-300)))
+
+
+@numba.njit(cache=True)
+def _sizes(lo, hi):
+    """Each box's largest extent."""
+    out = np.empty(len(lo))
+    for t in range(len(lo)):
+        out[t] = max(hi[t, 0] - lo[t, 0], hi[t, 1] - lo[t, 1], hi[t, 2] - lo[t, 2])
+    return out
+
+
+@numba.njit(cache=True)
+def _meeting(lo, hi, zlo, zhi):
+    """Boxes that meet the box ``zlo``/``zhi``."""
+    out = []
+    for t in range(len(lo)):
+        if (lo[t, 0] <= zhi[0] and lo[t, 1] <= zhi[1] and lo[t, 2] <= zhi[2]
+                and hi[t, 0] >= zlo[0] and hi[t, 1] >= zlo[1] and hi[t, 2] >= zlo[2]):
+            out.append(t)
+    return np.array(out, dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def changed_points(P, Q):
+    """Indices of the rows of ``P`` that differ from ``Q`` in any coordinate.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> changed_points(np.array([[0.0, 1, 2], [3, 4, 5]]), np.array([[0.0, 1, 2], [3, 4, 6]])).tolist()
+    [1]
+    """
+    out = []
+    for i in range(len(P)):
+        if P[i, 0] != Q[i, 0] or P[i, 1] != Q[i, 1] or P[i, 2] != Q[i, 2]:
+            out.append(i)
+    return np.array(out, dtype=np.int64)
 
 
 def _checked(points, triangles) -> tuple[np.ndarray, np.ndarray]:
@@ -523,6 +560,8 @@ class MovingPairs:
     ----------
     points : (N, 3) float array
     triangles : (T, 3) int array
+    around : (ptr, tris), optional
+        :func:`incidence` of ``triangles``, if the caller holds it.
 
     Raises
     ------
@@ -543,7 +582,7 @@ class MovingPairs:
     []
     """
 
-    def __init__(self, points: np.ndarray, triangles: np.ndarray):
+    def __init__(self, points: np.ndarray, triangles: np.ndarray, around: tuple | None = None):
         P, T = _checked(points, triangles)
         self.points, self.triangles = P.copy(), T
         if len(T):
@@ -553,17 +592,19 @@ class MovingPairs:
         if bad >= 0:
             p = int(T[bad][~np.isfinite(P[T[bad]]).all(axis=1)][0])
             raise MeshError(f"triangle {bad}: point {p} has a non-finite coordinate")
-        size = (hi - lo).max(axis=1)
+        size = _sizes(lo, hi)
         # The finest cells: a tenth of the triangles are smaller.
         self._h0 = max(float(np.partition(size, len(size) // 10)[len(size) // 10]) if len(T) else 1.0, 1e-300)
         # Each triangle keeps its grid level as it moves: a grown box only touches more cells.
         self._level = _levels(lo, hi, self._h0) if len(T) else np.zeros(0, dtype=np.int64)
         self._n_levels = int(self._level.max()) + 1 if len(T) else 1
-        self._ids = np.arange(len(T))
-        self._grid = (self._ids, lo, hi, self._h0, *_cells(lo, hi, self._level, self._h0, self._n_levels))
+        # The built boxes; the grids of those within a zone around the queries
+        # are made when a query first leaves the zone (most rounds stay local).
+        self._glo, self._ghi = lo, hi
+        self._zone = self._grid = None
         self._lo, self._hi = lo.copy(), hi.copy()
         # Point → triangle incidence, to find the triangles a move touches.
-        self._ptr, self._tris = incidence(T, len(P))
+        self._ptr, self._tris = incidence(T, len(P)) if around is None else around
         self._moved = np.zeros(len(T), dtype=np.bool_)
         self._moved_list = np.zeros(0, dtype=np.int64)
         self._none = np.zeros(len(T), dtype=np.bool_)
@@ -619,6 +660,15 @@ class MovingPairs:
         if not len(q):
             return np.zeros((0, 2), dtype=np.int64)
         P, T, m = self.points, self.triangles, self._moved_list
+        lo, hi = self._lo[q].min(axis=0), self._hi[q].max(axis=0)
+        if self._zone is None or (lo < self._zone[0]).any() or (hi > self._zone[1]).any():
+            # A zone with room around the queries, holding every box that meets it:
+            # a box meeting a query inside the zone is in the zone's grids.
+            pad = max(0.5 * float((hi - lo).max()), 8.0 * self._h0)
+            self._zone = (lo - pad, hi + pad)
+            sel = _meeting(self._glo, self._ghi, *self._zone)
+            glo, ghi = self._glo[sel], self._ghi[sel]
+            self._grid = (sel, glo, ghi, self._h0, *_cells(glo, ghi, self._level[sel], self._h0, self._n_levels))
         # Unmoved partners from the built grids (moved ones skipped: their boxes
         # there are stale), moved ones from grids of their current boxes.
         found = _query(P, T, q, self._lo, self._hi, act, self._moved, *self._grid)
