@@ -602,6 +602,7 @@ class MovingPairs:
         # are made when a query first leaves the zone (most rounds stay local).
         self._glo, self._ghi = lo, hi
         self._zone = self._grid = None
+        self._stale_at = 0
         self._lo, self._hi = lo.copy(), hi.copy()
         # Point → triangle incidence, to find the triangles a move touches.
         self._ptr, self._tris = incidence(T, len(P)) if around is None else around
@@ -661,22 +662,36 @@ class MovingPairs:
             return np.zeros((0, 2), dtype=np.int64)
         P, T, m = self.points, self.triangles, self._moved_list
         lo, hi = self._lo[q].min(axis=0), self._hi[q].max(axis=0)
-        if self._zone is None or (lo < self._zone[0]).any() or (hi > self._zone[1]).any():
-            # A zone with room around the queries, holding every box that meets it:
-            # a box meeting a query inside the zone is in the zone's grids.
+        if (self._zone is None or (lo < self._zone[0]).any() or (hi > self._zone[1]).any()
+                or len(m) > self._stale_at):
+            # A zone with room around the queries, holding every unmoved box that
+            # meets it: a box meeting a query inside the zone is in the zone's grids.
             pad = max(0.5 * float((hi - lo).max()), 8.0 * self._h0)
             self._zone = (lo - pad, hi + pad)
             sel = _meeting(self._glo, self._ghi, *self._zone)
+            sel = sel[~self._moved[sel]]
             glo, ghi = self._glo[sel], self._ghi[sel]
             self._grid = (sel, glo, ghi, self._h0, *_cells(glo, ghi, self._level[sel], self._h0, self._n_levels))
-        # Unmoved partners from the built grids (moved ones skipped: their boxes
-        # there are stale), moved ones from grids of their current boxes.
-        found = _query(P, T, q, self._lo, self._hi, act, self._moved, *self._grid)
+            # Rebuilt again once as many more have moved as it holds a quarter of.
+            self._stale_at = len(m) + max(len(sel) // 4, 64)
+        # Unmoved partners from the built grids (those moved since are skipped: their
+        # boxes there are stale); pairs among moved triangles from a grid of their current boxes.
+        found = [_sorted(_query(P, T, q, self._lo, self._hi, act, self._moved, *self._grid))]
         if len(m):
             lo, hi = self._lo[m], self._hi[m]
-            found += _query(P, T, q, self._lo, self._hi, act, self._none, m, lo, hi, self._h0,
-                            *_cells(lo, hi, self._level[m], self._h0, self._n_levels))
-        return _sorted(found)
+            mq = self._moved[q]
+            if mq.any():
+                # Pairs among the moved triangles, cell by cell in a grid of their own.
+                size = float(_sizes(lo, hi).mean())
+                local = _sorted(_grid_pairs(P, T[m], act[m], lo, hi, max(2.0 * size, 1e-300)))
+                found.append(np.sort(m[local], axis=1))
+                q = q[~mq]
+            if len(q):
+                # The other tested triangles, against the moved ones.
+                found.append(_sorted(_query(P, T, q, self._lo, self._hi, act, self._none, m, lo, hi, self._h0,
+                                            *_cells(lo, hi, self._level[m], self._h0, self._n_levels))))
+        pairs = np.concatenate(found)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 @numba.njit(cache=True)
