@@ -19,6 +19,7 @@ import importlib.util
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +76,9 @@ class Variants:
         self.flip ^= 1
         g = self.rig.graph
         g.reset_stats()
+        cpu = time.process_time()
         t, _ = timed(lambda: self.rig.pose(**{k: v * (1 - 1e-12 * self.flip) for k, v in values.items()}))
+        self.cpu = time.process_time() - cpu
         return t, {n: s["seconds"] for n, s in g.stats().items() if n in NODES}
 
 
@@ -87,7 +90,7 @@ def sweep(v: Variants, frames: int) -> dict:
     R9, R3, R12 = (rng.standard_normal((n, k)) for k in (9, 3, 12))
     factor = rig.binding.factor
     rig.pose()
-    times = {k: [] for k in ("before", "after", "bare", "solve12")}
+    times = {k: [] for k in ("before", "after", "bare", "solve12", "before_cpu", "after_cpu")}
     nodes = {k: {m: [] for m in NODES} for k in ("before", "after")}
     for f in range(frames + 1):
         value = float(0.5 + 0.5 * np.sin(0.7 * (f + 1)))
@@ -95,6 +98,7 @@ def sweep(v: Variants, frames: int) -> dict:
             t, per = v.pose(which, {"smile_l": value})
             if f:  # the first frame warms the caches
                 times[which].append(t)
+                times[f"{which}_cpu"].append(v.cpu)
                 for m in NODES:
                     nodes[which][m].append(per.get(m, 0.0))
         t9, _ = timed(lambda: factor.solve(R9))
@@ -114,7 +118,7 @@ def random_poses(v: Variants, count: int, seed: int = 0) -> dict:
     rig = v.rig
     rng = np.random.default_rng(seed)
     controls = list(rig.controls.values())
-    times = {"before": [], "after": []}
+    times = {"before": [], "after": [], "before_cpu": [], "after_cpu": []}
     untangle_equal, contact_diff = 0, 0.0
     (c1, u1), (c0, u0) = v.nodes["after"], v.nodes["before"]
     for _ in range(count):
@@ -122,6 +126,7 @@ def random_poses(v: Variants, count: int, seed: int = 0) -> dict:
         values = {controls[i].name: float(rng.uniform(controls[i].min, controls[i].max)) for i in pick}
         for which in ("before", "after"):
             times[which].append(v.pose(which, values)[0])
+            times[f"{which}_cpu"].append(v.cpu)
         P = rig.graph.get("out.points")
         contact_diff = max(contact_diff, float(np.abs(c1.apply(P) - c0.apply(P)).max()))
         Q = rig.graph.get("contact.points")
@@ -154,15 +159,18 @@ def report(rows: list[dict], rev: str) -> str:
              f"Machine: `os.cpu_count()` = {m['cpu_count']}, Python {m['python']}, {m['date']}; a shared machine. "
              f"Before = lip contact and untangle at `{rev[:10]}`, after = this tree, swapped in turn into one rig "
              "(`python -m benchmarks.cleanup`). `rig.pose(smile_l=…)` per frame, before and after alternating frame by "
-             "frame, medians; bare = the two triangular solves a Profile Mover frame needs (`binding.factor.solve` of "
-             "(N, 9) then (N, 3)), solve ×12 = one (N, 12) solve, both timed between the frames.", "",
+             "frame, medians; CPU = the process's CPU time over the same calls (less moved by other jobs than the wall "
+             "time, since waiting for a core does not count); bare = the two triangular solves a Profile Mover frame "
+             "needs (`binding.factor.solve` of (N, 9) then (N, 3)), solve ×12 = one (N, 12) solve, both timed between "
+             "the frames.", "",
              "| mesh | points | frames | pose before (ms) | pose after (ms) | poses/s before | poses/s after | "
-             "bare (ms) | after / bare | after / solve ×12 |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "CPU before (ms) | CPU after (ms) | bare (ms) | after / bare | after / solve ×12 |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         s = r["sweep"]
         lines.append(f"| {r['label']} | {r['points']:,} | {s['frames']} | {ms(s['before'])} | {ms(s['after'])} | "
-                     f"{1 / s['before']:.0f} | {1 / s['after']:.0f} | {ms(s['bare'])} | {s['after'] / s['bare']:.2f} | "
+                     f"{1 / s['before']:.0f} | {1 / s['after']:.0f} | {ms(s['before_cpu'])} | {ms(s['after_cpu'])} | "
+                     f"{ms(s['bare'])} | {s['after'] / s['bare']:.2f} | "
                      f"{s['after'] / s['solve12']:.2f} |")
     lines += ["", "Per node, ms per frame (medians over the same frames; `graph.stats()`):", "",
               "| mesh | " + " | ".join(f"{n} before | {n} after" for n in ("contact", "untangle")) + " | mover | rest |",
@@ -177,12 +185,13 @@ def report(rows: list[dict], rev: str) -> str:
         lines += ["", "Random poses (two to five controls at uniform random values, seed 0), each posed before and "
                   "after; the outputs compared on the same node inputs:", "",
                   "| mesh | poses | worst before (ms) | worst after (ms) | median before | median after | "
-                  "untangle identical | contact largest difference (half widths) |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|"]
+                  "worst CPU before | worst CPU after | untangle identical | contact largest difference (half widths) |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in rand:
             q = r["random"]
             lines.append(f"| {r['label']} | {q['count']} | {ms(q['before_worst'])} | {ms(q['after_worst'])} | "
-                         f"{ms(q['before_median'])} | {ms(q['after_median'])} | {q['untangle_equal']} / {q['count']} | "
+                         f"{ms(q['before_median'])} | {ms(q['after_median'])} | {ms(q['before_cpu_worst'])} | "
+                         f"{ms(q['after_cpu_worst'])} | {q['untangle_equal']} / {q['count']} | "
                          f"{q['contact_diff']:.1e} |")
     return "\n".join(lines) + "\n"
 

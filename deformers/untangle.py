@@ -8,7 +8,9 @@ rest (:func:`facerig.intersect.triangle_pairs`, on the triangles the pose
 moved), and smooths the pose's displacement on their points and one ring
 around: each round moves a point's displacement half-way to the mean of its
 neighbours' (damped Jacobi on the graph Laplacian), then tests the
-triangles it moved again. Where a round makes no progress the region grows
+triangles it moved again (:class:`facerig.intersect.MovingPairs`: against
+grids of the pose built once, the unmoved skin's answers kept; the same
+pairs as testing everything afresh). Where a round makes no progress the region grows
 by a ring instead, since a local fixed point holds it. It stops when nothing
 new crosses, or after ``patience`` rounds without a new best, and returns the
 round with the fewest new crossings: never worse than the pose. Each round
