@@ -602,12 +602,14 @@ class MovingPairs:
         # are made when a query first leaves the zone (most rounds stay local).
         self._glo, self._ghi = lo, hi
         self._zone = self._grid = None
-        self._stale_at = 0
         self._lo, self._hi = lo.copy(), hi.copy()
         # Point → triangle incidence, to find the triangles a move touches.
         self._ptr, self._tris = incidence(T, len(P)) if around is None else around
         self._moved = np.zeros(len(T), dtype=np.bool_)
         self._moved_list = np.zeros(0, dtype=np.int64)
+        # Moved since the last pairs(): the rest of the moved hold still meanwhile.
+        self._recent = np.zeros(len(T), dtype=np.bool_)
+        self._recent_list = np.zeros(0, dtype=np.int64)
         self._none = np.zeros(len(T), dtype=np.bool_)
 
     def move(self, index: np.ndarray, points: np.ndarray) -> None:
@@ -635,6 +637,9 @@ class MovingPairs:
         new = touching(index, self._ptr, self._tris, self._moved)
         if len(new):
             self._moved_list = np.concatenate([self._moved_list, new])
+        new = touching(index, self._ptr, self._tris, self._recent)
+        if len(new):
+            self._recent_list = np.concatenate([self._recent_list, new])
         _refresh(self.points, self.triangles, self._moved_list, self._lo, self._hi)
 
     def pairs(self, active: np.ndarray) -> np.ndarray:
@@ -662,18 +667,27 @@ class MovingPairs:
             return np.zeros((0, 2), dtype=np.int64)
         P, T, m = self.points, self.triangles, self._moved_list
         lo, hi = self._lo[q].min(axis=0), self._hi[q].max(axis=0)
-        if (self._zone is None or (lo < self._zone[0]).any() or (hi > self._zone[1]).any()
-                or len(m) > self._stale_at):
-            # A zone with room around the queries, holding every unmoved box that
-            # meets it: a box meeting a query inside the zone is in the zone's grids.
-            pad = max(0.5 * float((hi - lo).max()), 8.0 * self._h0)
-            self._zone = (lo - pad, hi + pad)
+        leaves = self._zone is None or (lo < self._zone[0]).any() or (hi > self._zone[1]).any()
+        still = len(m) - len(self._recent_list)
+        if leaves or still > max(len(self._recent_list), 256):
+            if still:
+                # Triangles that moved before but not since the last call join the
+                # built grids at their current boxes, so they are not swept again.
+                s = m[~self._recent[m]]
+                self._glo[s], self._ghi[s] = self._lo[s], self._hi[s]
+                self._moved[s] = False
+                m = self._moved_list = m[self._recent[m]]
+            if leaves:
+                # A zone with room around the queries, holding every unmoved box that
+                # meets it: a box meeting a query inside the zone is in the zone's grids.
+                pad = max(0.5 * float((hi - lo).max()), 8.0 * self._h0)
+                self._zone = (lo - pad, hi + pad)
             sel = _meeting(self._glo, self._ghi, *self._zone)
             sel = sel[~self._moved[sel]]
             glo, ghi = self._glo[sel], self._ghi[sel]
             self._grid = (sel, glo, ghi, self._h0, *_cells(glo, ghi, self._level[sel], self._h0, self._n_levels))
-            # Rebuilt again once as many more have moved as it holds a quarter of.
-            self._stale_at = len(m) + max(len(sel) // 4, 64)
+        self._recent[self._recent_list] = False
+        self._recent_list = self._recent_list[:0]
         # Unmoved partners from the built grids (those moved since are skipped: their
         # boxes there are stale); pairs among moved triangles from a grid of their current boxes.
         found = [_sorted(_query(P, T, q, self._lo, self._hi, act, self._moved, *self._grid))]
