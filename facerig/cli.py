@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, info.
+"""The ``facerig`` command: demo, build, pose, fit, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -120,6 +120,30 @@ def cmd_pose(args) -> int:
     return 0
 
 
+def cmd_fit(args) -> int:
+    import json
+
+    from rigs.face import load
+
+    from .io import atomic_write, read_mesh
+    rig = load(args.rig)
+    target = read_mesh(args.target)
+    if target.n_points != rig.mesh.n_points:
+        raise FacerigError(f"{args.target}: {target.n_points} points, the rig's mesh has {rig.mesh.n_points}; "
+                           "a fit target needs the rig's connectivity")
+    controls = [c.strip() for c in args.controls.split(",") if c.strip()] if args.controls else None
+    r = rig.fit(target.points, controls=controls)
+    doc = {"format": "facerig.fit", "version": 1, "target": str(args.target), "values": r.values,
+           "residual": r.residual, "start_residual": r.start_residual, "error": r.error,
+           "evaluations": r.evaluations, "seconds": r.seconds}
+    with atomic_write(args.out, "w") as f:
+        json.dump(doc, f, indent=2)
+        f.write("\n")
+    _progress(f"fit {len(r.values)} controls in {r.seconds:.1f} s: residual {r.residual:.4g} "
+              f"(rest {r.start_residual:.4g}), error over moved points {r.error:.3f}; wrote {args.out}")
+    return 0
+
+
 def cmd_info(args) -> int:
     from rigs.face import load
     rig = load(args.rig)
@@ -162,6 +186,12 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
     q.set_defaults(run=cmd_pose)
+    f = sub.add_parser("fit", help="fit a rig's controls to a target mesh of its connectivity")
+    f.add_argument("rig")
+    f.add_argument("--target", required=True, help="OBJ/PLY/USD mesh with the rig's points (a sculpt, a scan)")
+    f.add_argument("--controls", help="comma-separated controls to fit (default: all)")
+    f.add_argument("--out", required=True, help="JSON file for the fitted values and residual")
+    f.set_defaults(run=cmd_fit)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)

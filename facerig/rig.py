@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -94,6 +95,73 @@ class Control:
         if self.clamp:
             return min(max(value, self.min), self.max)
         raise RigError(f"control {self.name!r}: value {value} outside [{self.min}, {self.max}]")
+
+
+@dataclass
+class FitResult:
+    """What :meth:`Rig.fit` found.
+
+    Attributes
+    ----------
+    values : dict of str to float
+        The fitted control values (every fitted control; others at defaults).
+    residual : float
+        RMS distance from the target over the fitted points, at ``values``,
+        through the rig's full output.
+    start_residual : float
+        The same at the controls' defaults.
+    error : float
+        Mean distance from the target over the fitted points the target moves
+        (more than 5 % of its largest move), over the target's mean
+        displacement there (0 is a perfect fit; 1 is as far as rest).
+    evaluations : int
+        Poses evaluated.
+    seconds : float
+        Wall time of the fit.
+    """
+
+    values: dict[str, float]
+    residual: float
+    start_residual: float
+    error: float
+    evaluations: int
+    seconds: float
+    controls: list[str] = field(default_factory=list)
+
+
+def moved_error(posed: np.ndarray, target: np.ndarray, rest: np.ndarray, mask: np.ndarray | None = None,
+                threshold: float = 0.05) -> float:
+    """Mean distance from a target over the points it moves, over its mean displacement there.
+
+    A point counts as moved when the target moves it more than ``threshold``
+    times its largest displacement (within ``mask``).
+
+    Parameters
+    ----------
+    posed, target, rest : (N, 3) array_like
+    mask : (N,) bool array, optional
+        The points considered (all by default).
+    threshold : float
+
+    Returns
+    -------
+    float
+        0 for a perfect match, 1 for the rest pose (its error is the
+        displacement itself); NaN if the target moves nothing.
+
+    Examples
+    --------
+    >>> rest = np.zeros((3, 3)); target = np.array([[1.0, 0, 0], [2.0, 0, 0], [0, 0, 0]])
+    >>> moved_error(rest, target, rest), moved_error(target, target, rest)
+    (1.0, 0.0)
+    """
+    posed, target, rest = (np.asarray(a, float) for a in (posed, target, rest))
+    disp = np.linalg.norm(target - rest, axis=1)
+    keep = np.ones(len(disp), bool) if mask is None else np.asarray(mask, bool)
+    if not keep.any() or disp[keep].max() <= 0:
+        return float("nan")
+    moved = keep & (disp > threshold * disp[keep].max())
+    return float(np.linalg.norm(posed - target, axis=1)[moved].mean() / disp[moved].mean())
 
 
 class Rig:
@@ -263,6 +331,156 @@ class Rig:
                 except GraphError as e:
                     raise RigError(f"control {name!r} drives {port}: {e}") from e
             self._values[name] = value
+
+    # ---- fitting
+
+    def _fit_output(self) -> str:
+        """The graph output :meth:`fit` differentiates through (the rig's output here;
+        a subclass may name an earlier, smoother and cheaper one)."""
+        return self._output
+
+    def fit(self, target_points: Any, controls: Iterable[str] | None = None, mask: Any = None, *,
+            start: Mapping[str, float] | None = None, tolerance: float = 1e-5,
+            max_evaluations: int = 400) -> FitResult:
+        """The control values whose pose best reproduces a target, within the control ranges.
+
+        Bounded nonlinear least squares (``scipy.optimize.least_squares``,
+        dogbox: an active set of controls at their bounds, which suits rigs
+        whose controls rest at a bound; trust-region reflective barely leaves
+        one) over the points' positions, with a
+        finite-difference Jacobian: each column poses one control a step
+        away, and the graph recomputes only what that control drives. The
+        derivative is taken through :meth:`_fit_output` (for the face rig, the
+        gated Profile Mover, before the lip-contact and untangle clean-ups,
+        which are not smooth); the reported residual is through the full
+        output. On return the rig is posed at the fitted values.
+
+        Parameters
+        ----------
+        target_points : (N, 3) array_like
+            A target of the rig's connectivity (a sculpt, a scan in
+            correspondence, a blendshape).
+        controls : iterable of str, optional
+            The controls to fit (default: every control that drives an input
+            and has a range); the others stay at their defaults.
+        mask : (N,) bool or int array, optional
+            The points whose distance counts (default: all).
+        start : mapping of str to float, optional
+            Starting values (default: the controls' defaults).
+        tolerance : float
+            Relative change of the cost at which the search stops.
+        max_evaluations : int
+            Bound on the poses evaluated by the search.
+
+        Returns
+        -------
+        FitResult
+
+        Raises
+        ------
+        RigError
+            For a target of the wrong shape or with non-finite numbers, a bad
+            mask, an unknown control, or nothing to fit.
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)), contact=False, untangle=False)
+        >>> target = rig.pose(jaw_open=0.4, smile_l=0.7).copy()
+        >>> r = rig.fit(target, controls=["jaw_open", "smile_l", "smile_r"])
+        >>> [round(r.values[k], 2) for k in ("jaw_open", "smile_l", "smile_r")]
+        [0.4, 0.7, 0.0]
+        """
+        from scipy.optimize import least_squares
+
+        t0 = time.perf_counter()
+        shape = np.shape(self.pose())
+        try:
+            target = np.array(target_points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise RigError("fit: target points must be an (N, 3) array of numbers") from None
+        if target.shape != shape:
+            raise RigError(f"fit: target points have shape {target.shape}, the rig's pose has {shape}")
+        if not np.isfinite(target).all():
+            bad = int(np.flatnonzero(~np.isfinite(target).all(axis=1))[0])
+            raise RigError(f"fit: target point {bad} is not finite")
+        idx = self._fit_points(mask, shape[0])
+        if controls is None:
+            names = [n for n, c in self._controls.items() if self._inputs.get(n) and c.max > c.min]
+        else:
+            if isinstance(controls, str):
+                controls = [controls]
+            names = [self._control(n).name for n in controls]
+            flat = [n for n in names if self._controls[n].max <= self._controls[n].min]
+            if flat:
+                raise RigError(f"fit: control {flat[0]!r} has an empty range")
+        if not names:
+            raise RigError("fit: no control to fit")
+        lo = np.array([self._controls[n].min for n in names])
+        hi = np.array([self._controls[n].max for n in names])
+        x0 = np.array([self._controls[n].default for n in names])
+        for n, v in (start or {}).items():
+            if n in names:
+                x0[names.index(n)] = self._control(n).check(v)
+        defaults = {n: c.default for n, c in self._controls.items()}
+        port = self._fit_output()
+        goal = target[idx]
+        calls = [0]
+
+        def set_values(x):
+            values = dict(defaults)
+            values.update(zip(names, (float(v) for v in np.clip(x, lo, hi))))
+            self._apply(values)
+
+        def residual(x):
+            calls[0] += 1
+            set_values(x)
+            return (np.asarray(self._graph.get(port))[idx] - goal).ravel()
+
+        start_res = self._rms(self.pose(**{n: float(v) for n, v in zip(names, x0)})[idx] - goal)
+        # Steps of about a thousandth of a control's range: small against the
+        # shapes, large against the solves' round-off.
+        sol = least_squares(residual, x0, bounds=(lo, hi), method="dogbox", diff_step=1e-3,
+                            x_scale=np.maximum(hi - lo, 1e-12), ftol=tolerance, xtol=1e-8,
+                            gtol=1e-12, max_nfev=max_evaluations)
+        values = {n: float(v) for n, v in zip(names, np.clip(sol.x, lo, hi))}
+        posed = np.asarray(self.pose(**values))
+        if self._rest_points is not None and self._rest_points.shape == shape:
+            rest = self._rest_points
+        else:
+            rest = np.asarray(self.pose())
+            self.pose(**values)
+        keep = np.zeros(shape[0], bool)
+        keep[idx] = True
+        return FitResult(values, self._rms(posed[idx] - goal), start_res,
+                         moved_error(posed, target, rest, keep), calls[0] + 2,
+                         time.perf_counter() - t0, names)
+
+    @staticmethod
+    def _rms(d: np.ndarray) -> float:
+        return float(np.sqrt((np.asarray(d) ** 2).sum(axis=-1).mean())) if len(d) else 0.0
+
+    @staticmethod
+    def _fit_points(mask: Any, n: int) -> np.ndarray:
+        """Indices of the points a fit counts, from a boolean or index mask."""
+        if mask is None:
+            return np.arange(n)
+        m = np.asarray(mask)
+        if m.dtype == bool:
+            if m.shape != (n,):
+                raise RigError(f"fit: a boolean mask needs shape ({n},), got {m.shape}")
+            idx = np.flatnonzero(m)
+        elif np.issubdtype(m.dtype, np.integer) and m.ndim == 1:
+            if len(m) and (m.min() < 0 or m.max() >= n):
+                bad = int(m[(m < 0) | (m >= n)][0])
+                raise RigError(f"fit: mask index {bad} is outside 0..{n - 1}")
+            idx = np.unique(m)
+        else:
+            raise RigError(f"fit: mask must be (N,) bool or a 1-D array of point indices, got dtype {m.dtype}")
+        if not len(idx):
+            raise RigError("fit: the mask selects no point")
+        return idx
 
     # ---- saving
 

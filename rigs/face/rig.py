@@ -313,6 +313,11 @@ class FaceRig(Rig):
         return Parametrization(maps, list(self.binding.unreached),
                                {m: res[:, k] for k, m in enumerate(MAPS)}, self.binding)
 
+    def _fit_output(self) -> str:
+        # The gated mover: smooth in the controls and a sixth of a full pose's
+        # cost; the contact and untangle clean-ups only undo collisions.
+        return "out.points" if "out" in self.graph.nodes else self.output
+
     def set_net_weight(self, map_name: str, point_id: int, value: float | None) -> None:
         """Edit a curvenet weight (``None`` = auto-smooth); re-solves without refactorizing."""
         if value is None:
