@@ -11,6 +11,7 @@ from facerig.io import read_json
 from facerig.mesh import PolyMesh
 
 from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
+from . import corrective  # noqa: F401  (registers the corrective node type for loading)
 from .seam import SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, open_mouth
 from .template import MAPS, MouthFrame, mouth_frame, refit_template
 

@@ -313,6 +313,77 @@ class FaceRig(Rig):
         return Parametrization(maps, list(self.binding.unreached),
                                {m: res[:, k] for k, m in enumerate(MAPS)}, self.binding)
 
+    def net_points(self) -> np.ndarray:
+        """The curvenet's control points in the current pose, correctives included."""
+        port = "corrective.control_points" if "corrective" in self.graph.nodes else "poser.control_points"
+        return np.asarray(self.graph.get(port))
+
+    @property
+    def correctives(self) -> dict[str, list[float]]:
+        """Control → the values it has curvenet correctives keyed at."""
+        node = self.graph.nodes.get("corrective")
+        return {c: [v for v, _ in ks] for c, ks in node.keys.items()} if node is not None else {}
+
+    def add_corrective(self, control: str, sculpt_points, value: float = 1.0) -> None:
+        """Key a curvenet corrective: at ``control = value`` the net lies on the sculpt.
+
+        The curvenet's points on the sculpt (:meth:`Curvenet.points_on`) minus
+        the posed net at ``control = value`` (other controls at defaults,
+        before correctives) are stored in the posed net's local frames (see
+        :mod:`rigs.face.corrective`) and blended by the control's value: 0 at
+        its default, piecewise linear between keys, held beyond the last. A
+        key at the same control and value is replaced. Saved with the rig and
+        kept by :meth:`transfer`.
+
+        Parameters
+        ----------
+        control : str
+        sculpt_points : (N, 3) array
+            A sculpt of the rig's mesh (same connectivity).
+        value : float
+            The control value the sculpt is the pose of (not its default).
+
+        Raises
+        ------
+        RigError
+            For an unknown control, a value out of range or at the default,
+            or a sculpt of the wrong shape.
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)), contact=False, untangle=False)
+        >>> sculpt = rig.mesh.points + [0.0, 0.1, 0.0]
+        >>> rig.add_corrective("smile_l", sculpt, 1.0); rig.correctives
+        {'smile_l': [1.0]}
+        >>> _ = rig.pose(smile_l=1.0)
+        >>> bool(abs(rig.net_points() - rig.curvenet.points_on(sculpt)).max() < 1e-12)
+        True
+        """
+        from .corrective import insert_node
+        c = self._control(control)
+        value = c.check(value)
+        if value == c.default:
+            raise RigError(f"add_corrective: {control!r} at its default ({value}) poses nothing to correct")
+        X = np.asarray(sculpt_points, dtype=float)
+        if X.shape != (self.mesh.n_points, 3) or not np.isfinite(X).all():
+            raise RigError(f"add_corrective: the sculpt must be ({self.mesh.n_points}, 3) finite points, "
+                           f"got shape {X.shape}")
+        node = insert_node(self)
+        self.pose(**{control: value})
+        posed = np.asarray(self.graph.get("poser.control_points"))
+        node.set_key(control, value, node.local_offsets(posed, self.curvenet.points_on(X)))
+        self._drive_corrective(control)
+
+    def _drive_corrective(self, control: str) -> None:
+        """Route ``control`` to the corrective node too, and tell the graph its keys changed."""
+        port = f"corrective.{control}"
+        if port not in self._inputs.get(control, ()):
+            self._inputs[control] = (*self._inputs.get(control, ()), port)
+            self.graph.set(port, self.get(control))
+        self.graph.set("corrective.revision", self.graph.get("corrective.revision") + 1)
+
     def _fit_output(self) -> str:
         # The gated mover: smooth in the controls and a sixth of a full pose's
         # cost; the contact and untangle clean-ups only undo collisions.
@@ -339,7 +410,7 @@ class FaceRig(Rig):
 
     def curve_polylines(self) -> list[np.ndarray]:
         """The curvenet in its current pose, as dense polylines (its samples, per curve)."""
-        samples = self.binding.S @ np.asarray(self.graph.get("poser.control_points"))
+        samples = self.binding.S @ self.net_points()
         return [samples[s] for s in self.binding.raster.slices]
 
     def remap(self, name: str) -> RemapSpline:
@@ -380,6 +451,13 @@ class FaceRig(Rig):
                        contact="contact" in self.graph.nodes, untangle="untangle" in self.graph.nodes)
         for name in (*NET_REMAPS, "gate"):
             rig.set_remap(name, self.remap(name))
+        if "corrective" in self.graph.nodes:
+            from .corrective import insert_node
+            node = insert_node(rig)
+            for control, ks in self.graph.nodes["corrective"].keys.items():
+                for value, off in ks:
+                    node.set_key(control, value, off)
+                rig._drive_corrective(control)
         return rig
 
     # -- files --------------------------------------------------------------
