@@ -164,6 +164,52 @@ def moved_error(posed: np.ndarray, target: np.ndarray, rest: np.ndarray, mask: n
     return float(np.linalg.norm(posed - target, axis=1)[moved].mean() / disp[moved].mean())
 
 
+def _bounded_levenberg_marquardt(residual, x: np.ndarray, r: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                                 tolerance: float, max_evaluations: int) -> np.ndarray:
+    """Minimise ``|residual(x)|²`` over ``lo <= x <= hi`` from ``x`` (with ``r = residual(x)``).
+
+    Each iteration takes a forward-difference Jacobian (backward at an upper
+    bound; steps of a thousandth of each range: small against the shapes,
+    large against the solves' round-off), then damped steps
+    ``min |J dx + r|² + λ|diag(JᵀJ)^½ dx|²`` within the bounds, λ shrinking
+    after a step that lowers the cost and growing after one that does not.
+    """
+    from scipy.optimize import lsq_linear
+
+    n = len(x)
+    h = 1e-3 * np.maximum(hi - lo, 1e-12)
+    cost = float(r @ r)
+    lam, evaluations = 1e-3, 0
+    while evaluations + n + 1 <= max_evaluations:
+        J = np.empty((len(r), n))
+        for j in range(n):
+            step = h[j] if x[j] + h[j] <= hi[j] else -h[j]
+            xj = x.copy()
+            xj[j] += step
+            J[:, j] = (residual(xj) - r) / step
+        evaluations += n
+        JtJ, Jtr = J.T @ J, J.T @ r
+        scale = np.maximum(np.diag(JtJ), 1e-12 * max(np.diag(JtJ).max(), 1e-300))
+        improved = False
+        while evaluations < max_evaluations and lam < 1e8:
+            # |J dx + r|² = dxᵀJᵀJ dx + 2 dxᵀJᵀr + |r|²: a small bounded problem in the factor of JᵀJ + λD.
+            A = np.linalg.cholesky(JtJ + lam * np.diag(scale)).T
+            dx = lsq_linear(A, -np.linalg.solve(A.T, Jtr), bounds=(lo - x, hi - x), method="bvls").x
+            x_new = np.clip(x + dx, lo, hi)
+            r_new = residual(x_new)
+            evaluations += 1
+            c_new = float(r_new @ r_new)
+            if c_new < cost:
+                improved = True
+                done = cost - c_new <= tolerance * cost
+                x, r, cost, lam = x_new, r_new, c_new, max(lam / 4.0, 1e-9)
+                break
+            lam *= 4.0
+        if not improved or done:
+            break
+    return x
+
+
 class Rig:
     """Controls, expressions and a graph producing posed points.
 
@@ -340,16 +386,18 @@ class Rig:
         return self._output
 
     def fit(self, target_points: Any, controls: Iterable[str] | None = None, mask: Any = None, *,
-            start: Mapping[str, float] | None = None, tolerance: float = 1e-5,
-            max_evaluations: int = 400) -> FitResult:
+            start: Mapping[str, float] | None = None, tolerance: float = 1e-4,
+            max_evaluations: int = 300) -> FitResult:
         """The control values whose pose best reproduces a target, within the control ranges.
 
-        Bounded nonlinear least squares (``scipy.optimize.least_squares``,
-        dogbox: an active set of controls at their bounds, which suits rigs
-        whose controls rest at a bound; trust-region reflective barely leaves
-        one) over the points' positions, with a
-        finite-difference Jacobian: each column poses one control a step
-        away, and the graph recomputes only what that control drives. The
+        Bounded nonlinear least squares over the points' positions:
+        Levenberg–Marquardt steps, each a bounded linear least-squares
+        problem in the controls (``scipy.optimize.lsq_linear`` on the damped
+        normal equations, so a control at its bound stays there or leaves it
+        in one step), with a finite-difference Jacobian: each column poses one
+        control a step away, and the graph recomputes only what that control
+        drives. Face rigs are nearly linear in their lip controls, so a few
+        steps suffice. The
         derivative is taken through :meth:`_fit_output` (for the face rig, the
         gated Profile Mover, before the lip-contact and untangle clean-ups,
         which are not smooth); the reported residual is through the full
@@ -368,9 +416,10 @@ class Rig:
         start : mapping of str to float, optional
             Starting values (default: the controls' defaults).
         tolerance : float
-            Relative change of the cost at which the search stops.
+            Relative decrease of the cost below which the search stops.
         max_evaluations : int
-            Bound on the poses evaluated by the search.
+            Bound on the poses the search evaluates, the Jacobian's included
+            (so about this over the number of controls + 1 iterations).
 
         Returns
         -------
@@ -392,8 +441,6 @@ class Rig:
         >>> [round(r.values[k], 2) for k in ("jaw_open", "smile_l", "smile_r")]
         [0.4, 0.7, 0.0]
         """
-        from scipy.optimize import least_squares
-
         t0 = time.perf_counter()
         shape = np.shape(self.pose())
         try:
@@ -438,13 +485,10 @@ class Rig:
             set_values(x)
             return (np.asarray(self._graph.get(port))[idx] - goal).ravel()
 
-        start_res = self._rms(self.pose(**{n: float(v) for n, v in zip(names, x0)})[idx] - goal)
-        # Steps of about a thousandth of a control's range: small against the
-        # shapes, large against the solves' round-off.
-        sol = least_squares(residual, x0, bounds=(lo, hi), method="dogbox", diff_step=1e-3,
-                            x_scale=np.maximum(hi - lo, 1e-12), ftol=tolerance, xtol=1e-8,
-                            gtol=1e-12, max_nfev=max_evaluations)
-        values = {n: float(v) for n, v in zip(names, np.clip(sol.x, lo, hi))}
+        x, r = x0, residual(x0)
+        start_res = self._rms(np.asarray(self.pose(**{n: float(v) for n, v in zip(names, x0)}))[idx] - goal)
+        x = _bounded_levenberg_marquardt(residual, x, r, lo, hi, tolerance, max_evaluations)
+        values = {n: float(v) for n, v in zip(names, np.clip(x, lo, hi))}
         posed = np.asarray(self.pose(**values))
         if self._rest_points is not None and self._rest_points.shape == shape:
             rest = self._rest_points

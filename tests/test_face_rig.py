@@ -313,7 +313,7 @@ def test_rig_without_contact_ends_at_the_gated_mover(face):
     # The same graph up to the contact node: equal where contact does nothing,
     # different where it pushes lips apart.
     assert np.array_equal(bare.pose_expression("smile"), face.pose_expression("smile"))
-    assert not np.array_equal(bare.pose(funnel=1.0), face.pose(funnel=1.0))
+    assert not np.array_equal(bare.pose(mouth_close=1.0), face.pose(mouth_close=1.0))
     assert not {"contact", "untangle"} & set(bare.transfer(bare.mesh.points + 1.0).graph.nodes)
     # Either can go alone; the untangle node then reads the gated mover.
     solo = build(mesh, default_landmarks(mesh), contact=False)

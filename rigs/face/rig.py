@@ -42,14 +42,27 @@ LIP_CONTROLS = (
     "mouth_side", "smile_l", "smile_r", "frown_l", "frown_r", "pucker", "funnel",
     "upper_lip_raise_l", "upper_lip_raise_r", "lower_lip_depress_l", "lower_lip_depress_r",
     "lip_press", "lip_stretch_l", "lip_stretch_r", "lips_part",
+    "mouth_close", "roll_upper", "roll_lower", "shrug_upper", "shrug_lower",
+    "press_l", "press_r", "dimple_l", "dimple_r",
 )
+#: Controls that run both ways (−1 … 1); the others run 0 … 1.
+TWO_WAY = ("mouth_side", "roll_upper", "roll_lower")
 
 CONTROLS = [
-    Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 20° at 1)"),
+    Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 23° at 1)"),
     Control("jaw_side", 0.0, -1.0, 1.0, doc="jaw to the character's left (+) or right (−)"),
     Control("jaw_forward", 0.0, -1.0, 1.0, doc="jaw forward (+) or back (−)"),
     Control("mouth_side", 0.0, -1.0, 1.0, doc="the whole mouth to the left (+) or right (−)"),
-    *[Control(n, 0.0, 0.0, 1.0) for n in LIP_CONTROLS[1:]],
+    *[Control(n, 0.0, 0.0, 1.0) for n in LIP_CONTROLS[1:15]],
+    Control("mouth_close", 0.0, 0.0, 1.0, doc="seal the lips over an open jaw (at 1 they undo a full jaw_open)"),
+    Control("roll_upper", 0.0, -1.0, 1.0, doc="roll the upper lip in over the teeth (+) or out (−)"),
+    Control("roll_lower", 0.0, -1.0, 1.0, doc="roll the lower lip in over the teeth (+) or out (−)"),
+    Control("shrug_upper", 0.0, 0.0, 1.0, doc="push the upper lip up and out"),
+    Control("shrug_lower", 0.0, 0.0, 1.0, doc="push the lower lip and chin pad up and out"),
+    Control("press_l", 0.0, 0.0, 1.0, doc="press the lips together on the left (press_l + press_r = lip_press)"),
+    Control("press_r", 0.0, 0.0, 1.0, doc="press the lips together on the right"),
+    Control("dimple_l", 0.0, 0.0, 1.0, doc="pull the left corner back into the cheek"),
+    Control("dimple_r", 0.0, 0.0, 1.0, doc="pull the right corner back into the cheek"),
 ]
 
 EXPRESSIONS = {
@@ -75,6 +88,7 @@ NET_REMAPS = {
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
+    "cheek_reach": ("radial", [(0.5, 1.0, "smooth"), (1.9, 0.0, "smooth")]),
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
@@ -147,7 +161,12 @@ class Parametrize(Node):
 
 
 def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
-    """Per-control offsets (mouth frame) of each control point at control value 1."""
+    """Per-control offsets (mouth frame) of each control point at control value 1.
+
+    Every offset is a vector in mouth half widths times a weight read off the
+    net's remapped maps, so the same controls fit any face the template
+    refits onto. ``mouth_close`` is not here: it undoes the jaw, after skinning.
+    """
     ex, ey, ez = np.eye(3)
     # Lip controls move the lips, not the back of the mouth: they fade with depth.
     reach = w["lip_reach"] * w["surface"]
@@ -155,22 +174,45 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     # compressed at the corners (the borders meet the seam there), and a corner
     # pulled as far as the extent lies from it would fold the skin between.
     corner = w["corner_reach"] * w["surface"]
+    # A smile or a dimple carries the cheek with the corner, out past the
+    # extent, fading only toward the anchor.
+    cheek = w["cheek_reach"] * w["surface"]
     L, R = w["side_l"] * corner, w["side_r"] * corner
-    U, D = w["upper"] * reach, (1 - w["upper"]) * reach
-    Uc, Dc = w["upper"] * corner, (1 - w["upper"]) * corner
-    press = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
+    CL, CR = w["side_l"] * cheek, w["side_r"] * cheek
+    up = w["upper"]
+    U, D = up * reach, (1 - up) * reach
+    Uc, Dc = up * corner, (1 - up) * corner
+    # 4 r (1 − r) of the lip reach: 0 on the seam and at the extent, 1 about
+    # the lip borders — where a lip turning out or rolling in moves most.
+    bump = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
+    press = bump
+    # How far toward the character's left a point is (0 right corner … 1 left),
+    # smooth, and the two sides summing to 1 everywhere.
+    left = 0.5 * (1.0 - w["side_r"]) + 0.5 * w["side_l"]
+    right = 1.0 - left
+    qx = q[:, 0:1] / a
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
+    pressed = vec((D - U) * press, 0.12 * ey) - vec(reach, 0.08 * ez)
+    surf = w["surface"]
     return {
         "mouth_side": vec(reach, 0.35 * ex),
-        "smile_l": vec(L, [0.30, 0.28, -0.12]),
-        "smile_r": vec(R, [-0.30, 0.28, -0.12]),
+        # The corner goes up, out and well back into the cheek, taking the
+        # cheek and the nasolabial region with it; the lip centres lift and
+        # follow toward the smiling side.
+        "smile_l": vec(CL, [0.30, 0.32, -0.36]) + vec(reach * left, [0.04, 0.10, -0.08]),
+        "smile_r": vec(CR, [-0.30, 0.32, -0.36]) + vec(reach * right, [-0.04, 0.10, -0.08]),
         "frown_l": vec(L, [0.05, -0.28, 0.0]),
         "frown_r": vec(R, [-0.05, -0.28, 0.0]),
         "lip_stretch_l": vec(L, [0.35, 0.0, -0.05]),
         "lip_stretch_r": vec(R, [-0.35, 0.0, -0.05]),
         "pucker": vec(reach, 0.45 * ez) - 0.45 * reach[:, None] * q[:, 0:1] * ex
         - 0.2 * reach[:, None] * q[:, 1:2] * ey,
-        "funnel": vec(reach, 0.3 * ez) - 0.25 * reach[:, None] * q[:, 0:1] * ex + vec(U - D, 0.25 * ey),
+        # The funnel narrows the mouth and turns the lips out: the borders go
+        # out from the mouth and forward more than the seam, so the lips
+        # thicken instead of stretching thin over the teeth.
+        "funnel": -0.2 * a * corner[:, None] * qx * ex
+        + vec((U - D) * 0.15 + (up - (1 - up)) * bump * surf * 0.2, ey)
+        + vec(0.22 * corner + 0.12 * bump * surf - 0.12 * reach * (1 - bump) * (1 - qx[:, 0] ** 2).clip(0), ez),
         # Raising or depressing one side lifts the corner region too: wide reach.
         "upper_lip_raise_l": vec(Uc * w["side_l"], [0.0, 0.35, 0.05]),
         "upper_lip_raise_r": vec(Uc * w["side_r"], [0.0, 0.35, 0.05]),
@@ -179,8 +221,19 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         # Pressed lips thin toward their contact line, which stays put (the lips
         # touch at rest: moving the seam would drive one through the other),
         # and go back a little; the bump is 0 on the seam and at the extent.
-        "lip_press": vec((D - U) * press, 0.12 * ey) - vec(reach, 0.08 * ez),
+        "lip_press": pressed,
+        "press_l": pressed * left[:, None],
+        "press_r": pressed * right[:, None],
         "lips_part": vec(U - D, 0.12 * ey),
+        # A lip rolling in turns about its root: the seam goes back into the
+        # mouth, the border comes down (up, for the lower lip) over it.
+        "roll_upper": vec(U * (1 - bump), [0.0, 0.05, -0.22]) + vec(up * bump * surf, [0.0, -0.14, -0.10]),
+        "roll_lower": vec(D * (1 - bump), [0.0, -0.05, -0.22]) + vec((1 - up) * bump * surf, [0.0, 0.14, -0.10]),
+        "shrug_upper": vec(Uc, [0.0, 0.12, 0.10]),
+        # The lower shrug is the chin pad pushing the lower lip up and out.
+        "shrug_lower": vec((1 - up) * cheek, [0.0, 0.16, 0.12]),
+        "dimple_l": vec(CL, [0.10, 0.02, -0.22]),
+        "dimple_r": vec(CR, [-0.10, 0.02, -0.22]),
     }
 
 
@@ -199,11 +252,15 @@ class MouthPoser(Node):
               **{c: Port("float", 0.0) for c in LIP_CONTROLS}}
     outputs = {"control_points": Port("points")}
 
-    def __init__(self, rest_controls: np.ndarray, frame: MouthFrame, rest_world: np.ndarray):
+    def __init__(self, rest_controls: np.ndarray, frame: MouthFrame, rest_world: np.ndarray,
+                 open_world: np.ndarray | None = None):
         super().__init__()
         self.rest = np.asarray(rest_controls, float)
         self.frame = frame
         self.rest_world = np.asarray(rest_world, float)
+        # The jaw's transforms at jaw_open = 1: mouth_close undoes them on the lips.
+        self.open_world = np.asarray(open_world if open_world is not None
+                                     else _jaw_driver(frame).transforms(1.0, 0.0, 0.0), float)
         self.local = frame.to_local(self.rest)
         self.axes = np.stack([frame.x, frame.y, frame.z])
         self._weights = None
@@ -214,24 +271,38 @@ class MouthPoser(Node):
         # only control values, so the per-control offsets are kept between poses.
         if self._weights is None or any(not np.array_equal(w[k], self._weights[k]) for k in NET_REMAPS):
             basis = _offset_basis(self.local, self.frame.half_width, w)
-            self._basis = np.stack([basis[c] @ self.axes for c in LIP_CONTROLS])
+            zero = np.zeros_like(self.rest)
+            self._basis = np.stack([basis[c] @ self.axes if c in basis else zero for c in LIP_CONTROLS])
             jw = np.clip(w["jaw_weight"] * w["jaw_reach"], 0.0, 1.0)
             self._skin = SkinWeights.from_dense(np.stack([1 - jw, jw], axis=1))
+            # Sealing the lips: the rest net minus where a full jaw_open takes it,
+            # on the lips and corners (fading by the extent), added after the
+            # jaw, so at jaw_open = mouth_close = 1 the lips are back together.
+            opened = skin(self.rest, self._skin, self.rest_world, self.open_world)
+            seal = np.clip(w["corner_reach"] * w["surface"], 0.0, 1.0)
+            self._close = (self.rest - opened) * seal[:, None]
             self._weights = w
         values = np.array([float(inputs[c]) for c in LIP_CONTROLS])
         lipped = self.rest + np.tensordot(values, self._basis, axes=1)
-        return {"control_points": skin(lipped, self._skin, self.rest_world, transforms)}
+        out = skin(lipped, self._skin, self.rest_world, transforms)
+        close = float(inputs["mouth_close"])
+        if close != 0.0:
+            out = out + close * self._close
+        return {"control_points": out}
 
     def to_json(self, arrays):
         arrays["rest"] = self.rest
         arrays["rest_world"] = self.rest_world
+        arrays["open_world"] = self.open_world
         return {"rest": {"$array": "rest"}, "rest_world": {"$array": "rest_world"},
-                "frame": self.frame.to_json()}
+                "open_world": {"$array": "open_world"}, "frame": self.frame.to_json()}
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
         with loading(cls.type_name):
-            return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"])
+            # Rigs saved before mouth_close existed rebuild the open jaw from the frame.
+            return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"],
+                       arrays["open_world"] if "open_world" in arrays else None)
 
 
 @register_node
@@ -280,7 +351,7 @@ def _jaw_driver(frame: MouthFrame) -> JawDriver:
     a = frame.half_width
     sk = Skeleton(["head", "jaw"], [-1, 0], np.tile(np.eye(4), (2, 1, 1)))
     pivot = frame.to_world([0.0, 0.55 * frame.nose, -3.6 * a])
-    return JawDriver(sk, "jaw", pivot, frame.x, frame.y, frame.z, open_gain=0.35,
+    return JawDriver(sk, "jaw", pivot, frame.x, frame.y, frame.z, open_gain=0.41,
                      side_gain=0.12, side_slide=0.1 * a, forward_gain=0.25 * a)
 
 
@@ -540,7 +611,7 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     for m in MAPS:
         g.connect(f"net_maps.{m}", f"parametrize.net_{m}")
     g.add(JawNode(driver), "jaw")
-    g.add(MouthPoser(net.rest_positions, frame, rest_world), "poser")
+    g.add(MouthPoser(net.rest_positions, frame, rest_world, driver.transforms(1.0, 0.0, 0.0)), "poser")
     g.connect("jaw.transforms", "poser.transforms")
     for name, (src, keys) in NET_REMAPS.items():
         _add_remap(g, name, src, keys)
