@@ -29,12 +29,14 @@ ARKIT_SHAPES = (
     "mouthUpperUp_L", "mouthUpperUp_R",
 )
 
-#: ARKit shape → the face rig's control values at weight 1.
+#: ARKit shape → the face rig's control values at weight 1. Every shape has one:
+#: each is also a named expression of a face rig (``rig.pose_expression("mouthClose")``).
 ARKIT = {
     "jawOpen": {"jaw_open": 1.0},
     "jawForward": {"jaw_forward": 1.0},
     "jawLeft": {"jaw_side": 1.0},
     "jawRight": {"jaw_side": -1.0},
+    "mouthClose": {"mouth_close": 1.0},
     "mouthFunnel": {"funnel": 1.0},
     "mouthPucker": {"pucker": 1.0},
     "mouthLeft": {"mouth_side": 1.0},
@@ -43,15 +45,57 @@ ARKIT = {
     "mouthSmile_R": {"smile_r": 1.0},
     "mouthFrown_L": {"frown_l": 1.0},
     "mouthFrown_R": {"frown_r": 1.0},
+    "mouthDimple_L": {"dimple_l": 1.0},
+    "mouthDimple_R": {"dimple_r": 1.0},
     "mouthStretch_L": {"lip_stretch_l": 1.0},
     "mouthStretch_R": {"lip_stretch_r": 1.0},
-    "mouthPress_L": {"lip_press": 0.5},
-    "mouthPress_R": {"lip_press": 0.5},
+    "mouthRollLower": {"roll_lower": 1.0},
+    "mouthRollUpper": {"roll_upper": 1.0},
+    "mouthShrugLower": {"shrug_lower": 1.0},
+    "mouthShrugUpper": {"shrug_upper": 1.0},
+    "mouthPress_L": {"press_l": 1.0},
+    "mouthPress_R": {"press_r": 1.0},
     "mouthLowerDown_L": {"lower_lip_depress_l": 1.0},
     "mouthLowerDown_R": {"lower_lip_depress_r": 1.0},
     "mouthUpperUp_L": {"upper_lip_raise_l": 1.0},
     "mouthUpperUp_R": {"upper_lip_raise_r": 1.0},
 }
+
+#: Shapes ARKit defines on top of another: ``mouthClose`` is the lips sealed
+#: over ``jawOpen`` (alone it drives the lower lip up through the upper). A
+#: named expression poses the base too; a capture frame's weights carry both.
+ARKIT_BASE = {"mouthClose": {"jaw_open": 1.0}}
+
+
+def arkit_expression(shape: str) -> dict[str, float]:
+    """The control values of an ARKit shape as a pose of its own: its base, then its table values.
+
+    Parameters
+    ----------
+    shape : str
+        An ARKit shape (either spelling).
+
+    Returns
+    -------
+    dict of str to float
+
+    Raises
+    ------
+    RigError
+        If it is not an ARKit mouth or jaw shape.
+
+    Examples
+    --------
+    >>> arkit_expression("mouthClose")
+    {'jaw_open': 1.0, 'mouth_close': 1.0}
+    >>> arkit_expression("MouthSmileLeft")
+    {'smile_l': 1.0}
+    """
+    name = canonical_name(shape)
+    if name not in ARKIT:
+        raise RigError(f"{shape!r} is not an ARKit mouth or jaw shape; shapes: {', '.join(ARKIT_SHAPES)}")
+    return {**ARKIT_BASE.get(name, {}), **ARKIT[name]}
+
 
 _BY_LOWER = {name.lower(): name for name in ARKIT_SHAPES}
 
@@ -113,8 +157,8 @@ def arkit_controls(weights: Mapping[str, float], table: Mapping[str, Mapping[str
     --------
     >>> arkit_controls({"JawOpen": 0.5, "MouthSmileLeft": 1.0, "EyeBlinkLeft": 1.0})
     {'jaw_open': 0.5, 'smile_l': 1.0}
-    >>> arkit_controls({"mouthPress_L": 1.0, "mouthPress_R": 1.0})
-    {'lip_press': 1.0}
+    >>> arkit_controls({"mouthPress_L": 1.0, "mouthRollUpper": 0.5})
+    {'press_l': 1.0, 'roll_upper': 0.5}
     """
     out: dict[str, float] = {}
     for name, w in weights.items():

@@ -230,8 +230,10 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         "roll_upper": vec(U * (1 - bump), [0.0, 0.05, -0.22]) + vec(up * bump * surf, [0.0, -0.14, -0.10]),
         "roll_lower": vec(D * (1 - bump), [0.0, -0.05, -0.22]) + vec((1 - up) * bump * surf, [0.0, 0.14, -0.10]),
         "shrug_upper": vec(Uc, [0.0, 0.12, 0.10]),
-        # The lower shrug is the chin pad pushing the lower lip up and out.
-        "shrug_lower": vec((1 - up) * cheek, [0.0, 0.16, 0.12]),
+        # The lower shrug is the chin pad pushing the lower lip up and out; it
+        # carries the upper lip with it at the seam, so the lips do not drive into
+        # each other at the seam.
+        "shrug_lower": vec((1 - up) * cheek + U, [0.0, 0.12, 0.08]),
         "dimple_l": vec(CL, [0.10, 0.02, -0.22]),
         "dimple_r": vec(CR, [-0.10, 0.02, -0.22]),
     }
@@ -383,6 +385,71 @@ class FaceRig(Rig):
         res = np.abs(self.binding.B @ X - Sw)
         return Parametrization(maps, list(self.binding.unreached),
                                {m: res[:, k] for k, m in enumerate(MAPS)}, self.binding)
+
+    @property
+    def arkit_expressions(self) -> dict[str, dict[str, float]]:
+        """ARKit shape → control values: each ARKit mouth and jaw shape is a named expression.
+
+        A shape ARKit defines on top of another poses that one too
+        (``mouthClose``: the lips sealed over ``jawOpen``).
+
+        They pose through :meth:`pose_expression` (ARKit's or Live Link Face's
+        spelling) but are not in :attr:`expressions`, the rig's own library,
+        which pictures and exports iterate.
+        """
+        from .arkit import ARKIT, arkit_expression
+        out = {k: arkit_expression(k) for k in ARKIT}
+        return {k: v for k, v in out.items() if all(c in self.controls for c in v)}
+
+    def pose_expression(self, name: str) -> np.ndarray:
+        """The posed points of a library expression or an ARKit shape at weight 1.
+
+        Parameters
+        ----------
+        name : str
+            A name in :attr:`expressions`, or an ARKit mouth / jaw shape
+            (``mouthSmile_L`` or ``MouthSmileLeft``).
+
+        Returns
+        -------
+        (N, 3) array
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> bool((rig.pose_expression("MouthSmileLeft") == rig.pose(smile_l=1.0)).all())
+        True
+        """
+        if name in self._expressions:
+            return super().pose_expression(name)
+        from .arkit import canonical_name
+        shape = canonical_name(name) if isinstance(name, str) else None
+        arkit = self.arkit_expressions
+        if shape not in arkit:
+            raise RigError(f"unknown expression {name!r}; expressions: {', '.join(self._expressions)}; "
+                           f"or an ARKit shape: {', '.join(arkit)}")
+        return self.pose(**arkit[shape])
+
+    def pose_arkit(self, weights: Mapping[str, float]) -> np.ndarray:
+        """The posed points for a frame of ARKit blendshape weights (others ignored).
+
+        Each shape's controls are blended linearly by its weight and clipped
+        to the control ranges (:func:`rigs.face.arkit.arkit_controls`).
+
+        Parameters
+        ----------
+        weights : mapping of str to float
+            ARKit shape (either spelling) → weight.
+
+        Returns
+        -------
+        (N, 3) array
+        """
+        from .arkit import ARKIT, arkit_controls
+        ranges = {n: (c.min, c.max) for n, c in self.controls.items()}
+        return self.pose(**arkit_controls(weights, ARKIT, ranges))
 
     def net_points(self) -> np.ndarray:
         """The curvenet's control points in the current pose, correctives included."""
