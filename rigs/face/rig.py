@@ -88,7 +88,7 @@ NET_REMAPS = {
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
-    "cheek_reach": ("radial", [(0.5, 1.0, "smooth"), (1.9, 0.0, "smooth")]),
+    "cheek_reach": ("radial", [(0.3, 1.0, "smooth"), (1.4, 0.0, "smooth")]),
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
@@ -175,7 +175,8 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     # pulled as far as the extent lies from it would fold the skin between.
     corner = w["corner_reach"] * w["surface"]
     # A smile or a dimple carries the cheek with the corner, out past the
-    # extent, fading only toward the anchor.
+    # extent; it has faded by where the gate starts (radial 1.5): a gate
+    # cutting a still-moving cheek pinches it into a crease there.
     cheek = w["cheek_reach"] * w["surface"]
     L, R = w["side_l"] * corner, w["side_r"] * corner
     CL, CR = w["side_l"] * cheek, w["side_r"] * cheek
