@@ -181,14 +181,21 @@ def _bounded_levenberg_marquardt(residual, x: np.ndarray, r: np.ndarray, lo: np.
     cost = float(r @ r)
     lam, evaluations = 1e-3, 0
     while evaluations + n + 1 <= max_evaluations:
-        J = np.empty((len(r), n))
+        J = np.empty((len(r), n), order="F")
         for j in range(n):
             step = h[j] if x[j] + h[j] <= hi[j] else -h[j]
             xj = x.copy()
             xj[j] += step
             J[:, j] = (residual(xj) - r) / step
         evaluations += n
-        JtJ, Jtr = J.T @ J, J.T @ r
+        # Most of a head is out of every control's reach (held, or gated to
+        # rest): those rows are exactly 0 and only cost time in JᵀJ.
+        live = np.flatnonzero(np.any(J != 0.0, axis=1))
+        J = J[live]
+        # einsum, not BLAS: a tall, thin product that multithreaded BLAS runs
+        # up to a thousand times slower on a busy machine (measured: 2 ms → 2 s).
+        JtJ = np.einsum("ki,kj->ij", J, J, optimize=False)
+        Jtr = np.einsum("ki,k->i", J, r[live], optimize=False)
         scale = np.maximum(np.diag(JtJ), 1e-12 * max(np.diag(JtJ).max(), 1e-300))
         improved = False
         while evaluations < max_evaluations and lam < 1e8:

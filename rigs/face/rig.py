@@ -49,7 +49,7 @@ LIP_CONTROLS = (
 TWO_WAY = ("mouth_side", "roll_upper", "roll_lower")
 
 CONTROLS = [
-    Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 23° at 1)"),
+    Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 20° at 1)"),
     Control("jaw_side", 0.0, -1.0, 1.0, doc="jaw to the character's left (+) or right (−)"),
     Control("jaw_forward", 0.0, -1.0, 1.0, doc="jaw forward (+) or back (−)"),
     Control("mouth_side", 0.0, -1.0, 1.0, doc="the whole mouth to the left (+) or right (−)"),
@@ -354,7 +354,7 @@ def _jaw_driver(frame: MouthFrame) -> JawDriver:
     a = frame.half_width
     sk = Skeleton(["head", "jaw"], [-1, 0], np.tile(np.eye(4), (2, 1, 1)))
     pivot = frame.to_world([0.0, 0.55 * frame.nose, -3.6 * a])
-    return JawDriver(sk, "jaw", pivot, frame.x, frame.y, frame.z, open_gain=0.41,
+    return JawDriver(sk, "jaw", pivot, frame.x, frame.y, frame.z, open_gain=0.35,
                      side_gain=0.12, side_slide=0.1 * a, forward_gain=0.25 * a)
 
 
