@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, view, info.
+"""The ``facerig`` command: demo, build, pose, view, batch, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -174,6 +174,48 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from .batch import dashboard, local_client, print_report, read_jobs, require_distributed, run_batch
+    require_distributed()
+    jobs = read_jobs(args.jobs)
+    if args.workers is not None and args.workers < 1:
+        raise FacerigError(f"--workers must be at least 1, not {args.workers}")
+    if args.chunk is not None and args.chunk < 1:
+        raise FacerigError(f"--chunk must be at least 1, not {args.chunk}")
+    cluster = None
+    if args.scheduler:
+        from distributed import Client
+        try:
+            client = Client(args.scheduler, timeout=args.connect_timeout)
+        except OSError as e:
+            raise FacerigError(f"cannot reach the Dask scheduler at {args.scheduler}: {e}") from None
+    else:
+        client, cluster = local_client(args.workers, args.threads_per_worker)
+    try:
+        link = dashboard(client)
+        if link and not args.quiet:
+            _progress(f"Dask dashboard: {link}")
+        n = len(jobs.characters) * len(jobs.shots)
+
+        def bar(msg: str) -> None:
+            if args.quiet:
+                return
+            if msg.startswith("["):
+                k = int(msg[1:msg.index("/")])
+                width = 24
+                fill = round(width * k / max(n, 1))
+                msg = f"[{'#' * fill}{'.' * (width - fill)}] {msg}"
+            _progress(msg)
+
+        report = run_batch(jobs, args.out, client, chunk=args.chunk, progress=bar)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    print_report(report)
+    return 0 if report.ok else 1
+
+
 def parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
@@ -207,6 +249,17 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--export-dir", default="facerig-exports", help="where 'export pose' writes")
     v.add_argument("--no-browser", action="store_true", help="do not open a browser")
     v.set_defaults(run=cmd_view)
+    bt = sub.add_parser("batch", help="export many characters x shots on Dask")
+    bt.add_argument("jobs", help="jobs file (JSON: characters and shots)")
+    bt.add_argument("--out", required=True, help="output folder: <character>/<shot>.usdc")
+    bt.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT); "
+                    "default: a local cluster")
+    bt.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    bt.add_argument("--threads-per-worker", type=int, default=1)
+    bt.add_argument("--chunk", type=int, help="frames per task (default: automatic)")
+    bt.add_argument("--connect-timeout", type=float, default=10.0, help=argparse.SUPPRESS)
+    bt.add_argument("--quiet", action="store_true", help="no progress bar")
+    bt.set_defaults(run=cmd_batch)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)
