@@ -89,7 +89,8 @@ def _points(a: Path, b: Path):
     from pxr import Usd, UsdGeom
 
     def frames(p):
-        attr = UsdGeom.Mesh(Usd.Stage.Open(str(p)).GetPrimAtPath("/face/Mesh")).GetPointsAttr()
+        stage = Usd.Stage.Open(str(p))  # held: a prim of a dropped stage is invalid
+        attr = UsdGeom.Mesh(stage.GetPrimAtPath("/face/Mesh")).GetPointsAttr()
         return np.stack([np.array(attr.Get(t)) for t in attr.GetTimeSamples()])
     return frames(a), frames(b)
 
