@@ -4,6 +4,9 @@ Nodes declare typed input and output :class:`Port` s and a pure ``compute``.
 A :class:`Graph` wires outputs to inputs, caches every node's outputs and
 recomputes on demand (pull) only the nodes made dirty by a ``set``,
 ``connect`` or ``disconnect`` — that node and everything downstream of it.
+A graph may be shared between threads: every public method holds the
+graph's re-entrant :attr:`Graph.lock`, and callers that need several calls
+to act as one (set controls, then pull) hold it around them.
 
 Rules, chosen once:
 
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import zipfile
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -396,6 +400,15 @@ def node_type(type_name: str) -> type[Node]:
 # The graph
 
 
+def _locked(method):
+    """Run a Graph method holding the graph's lock."""
+    def run(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    run.__name__, run.__qualname__, run.__doc__ = method.__name__, method.__qualname__, method.__doc__
+    return run
+
+
 class Graph:
     """Nodes, connections, set values and the output cache.
 
@@ -417,6 +430,26 @@ class Graph:
         self._sources: dict[tuple[str, str], tuple[str, str]] = {}  # (dst, in) -> (src, out)
         self._cache: dict[str, dict[str, Any]] = {}             # clean nodes only
         self._stats: dict[str, dict[str, float]] = {}
+        # Bumped by every invalidation: a compute that saw its inputs change
+        # while it ran (a compute that edits the graph) must not be cached.
+        self._epoch = 0
+        self._lock = threading.RLock()
+
+    @property
+    def lock(self) -> threading.RLock:
+        """The graph's re-entrant lock, held by every public method.
+
+        Hold it around several calls that must see no other thread's edits
+        in between, e.g. setting inputs and then pulling an output.
+
+        Example
+        -------
+        >>> g = Graph()
+        >>> with g.lock:
+        ...     len(g.nodes)
+        0
+        """
+        return self._lock
 
     # ---- building
 
@@ -430,6 +463,7 @@ class Graph:
         """Every connection as ``("src.out", "dst.in")``."""
         return [(f"{s}.{o}", f"{d}.{i}") for (d, i), (s, o) in self._sources.items()]
 
+    @_locked
     def add(self, node: Node, name: str | None = None) -> str:
         """Add a node; return its name.
 
@@ -500,6 +534,7 @@ class Graph:
             raise GraphError(f"{path} is an {found[0]}, not an {kind}")
         return name, port, found[1], found[0]
 
+    @_locked
     def connect(self, src: str, dst: str) -> None:
         """Connect output `src` ("node.out") to input `dst` ("node.in").
 
@@ -525,6 +560,7 @@ class Graph:
         self._sources[(d, di)] = (s, so)
         self._invalidate(d)
 
+    @_locked
     def disconnect(self, src: str, dst: str) -> None:
         """Remove the connection `src` → `dst`; `dst` falls back to its default.
 
@@ -564,14 +600,21 @@ class Graph:
         return None
 
     def _invalidate(self, name: str) -> None:
-        # Invariant: a dirty node's downstream is dirty too, so the walk can
-        # stop at nodes already dirty.
-        stack = [name]
+        # Clear the whole downstream closure, cached or not: stopping at an
+        # uncached node would leave stale entries below it whenever a result
+        # was cached out of order (an edit made while a compute ran).
+        self._epoch += 1
+        downstream: dict[str, list[str]] = {}
+        for (d, _), (s, _) in self._sources.items():
+            downstream.setdefault(s, []).append(d)
+        stack, seen = [name], {name}
         while stack:
             n = stack.pop()
-            if self._cache.pop(n, None) is None:
-                continue
-            stack.extend(d for (d, _), (s, _) in self._sources.items() if s == n)
+            self._cache.pop(n, None)
+            for d in downstream.get(n, ()):
+                if d not in seen:
+                    seen.add(d)
+                    stack.append(d)
 
     # ---- values
 
@@ -587,6 +630,10 @@ class Graph:
             If `path` is not an input, is connected, or `value` does not
             fit the port's type.
         """
+        with self._lock:
+            self._set(path, value)
+
+    def _set(self, path: str, value: Any) -> None:
         name, port, p, _ = self._port(path, "input")
         if (name, port) in self._sources:
             raise GraphError("{} is driven by {}.{}; disconnect it to set a value".format(
@@ -610,14 +657,16 @@ class Graph:
         An input's value is its source's output if connected, else the value
         set on it, else its port default.
         """
-        name, port, _, kind = self._port(path)
-        if kind == "output":
-            return self._pull(name)[port]
-        return self._input_value(name, port)
+        with self._lock:
+            name, port, _, kind = self._port(path)
+            if kind == "output":
+                return self._pull(name)[port]
+            return self._input_value(name, port)
 
     def evaluate(self, paths: Iterable[str]) -> dict[str, Any]:
-        """Values of several ports, as ``{"node.port": value}``."""
-        return {p: self.get(p) for p in paths}
+        """Values of several ports, as ``{"node.port": value}``, all from one state of the graph."""
+        with self._lock:
+            return {p: self.get(p) for p in paths}
 
     def _input_value(self, name: str, port: str) -> Any:
         src = self._sources.get((name, port))
@@ -635,6 +684,7 @@ class Graph:
         if cached is not None:
             return cached
         node = self._nodes[name]
+        epoch = self._epoch
         kwargs = {port: self._input_value(name, port) for port in node.inputs}
         start = time.perf_counter()
         try:
@@ -659,11 +709,13 @@ class Graph:
         stats = self._stats[name]
         stats["computes"] += 1
         stats["seconds"] += seconds
-        self._cache[name] = result
+        if self._epoch == epoch:
+            self._cache[name] = result
         return result
 
     # ---- introspection
 
+    @_locked
     def stats(self) -> dict[str, dict[str, float]]:
         """Per node: ``{"computes": int, "seconds": float}`` since the last reset.
 
@@ -671,6 +723,7 @@ class Graph:
         """
         return {n: dict(s) for n, s in self._stats.items()}
 
+    @_locked
     def reset_stats(self) -> None:
         """Zero every node's compute count and time."""
         for s in self._stats.values():
@@ -689,6 +742,7 @@ class Graph:
 
     # ---- saving
 
+    @_locked
     def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
         """The graph as JSON-plain data; arrays go into `arrays`.
 

@@ -224,7 +224,9 @@ class Rig:
 
     def set(self, name: str, value: float) -> None:
         """Set one control (clamped or refused when out of range)."""
-        self._apply({name: self._control(name).check(value)})
+        checked = {name: self._control(name).check(value)}
+        with self._graph.lock:
+            self._apply(checked)
 
     def get(self, name: str) -> float:
         """A control's current value."""
@@ -232,7 +234,8 @@ class Rig:
 
     def reset(self) -> None:
         """Put every control at its default."""
-        self._apply({n: c.default for n, c in self._controls.items()})
+        with self._graph.lock:
+            self._apply({n: c.default for n, c in self._controls.items()})
 
     def evaluate(self) -> np.ndarray:
         """The posed points at the current control values (read-only array)."""
@@ -242,12 +245,15 @@ class Rig:
         """The posed points with the named controls set and all others at defaults.
 
         Absolute, not incremental. Every value is checked before any is
-        applied, so a bad one leaves the rig unchanged.
+        applied, so a bad one leaves the rig unchanged. Safe to call from
+        several threads at once: setting the controls and pulling the output
+        happen under the graph's lock, so each call gets its own pose.
         """
         checked = {n: c.default for n, c in self._controls.items()}
         checked.update({n: self._control(n).check(v) for n, v in values.items()})
-        self._apply(checked)
-        return self.evaluate()
+        with self._graph.lock:
+            self._apply(checked)
+            return self.evaluate()
 
     def pose_expression(self, name: str) -> np.ndarray:
         """The posed points of a named expression (see :meth:`pose`)."""

@@ -315,3 +315,52 @@ def test_load_reports_missing_sidecar(tmp_path):
     os.remove(str(path) + ".npz")
     with pytest.raises(FormatError, match="missing from the .npz sidecar"):
         Graph.load(path)
+
+
+@register_node
+class GEditsUpstream(Node):
+    """Reads x, then (once) edits the graph it runs in: its result is stale on return."""
+
+    type_name = "test_graph.EditsUpstream"
+    inputs = {"x": Port("float", 0.0)}
+    outputs = {"y": Port("float")}
+
+    def __init__(self):
+        super().__init__()
+        self.graph, self.edit = None, None
+
+    def compute(self, x):
+        if self.edit is not None:
+            path, value, self.edit = *self.edit, None
+            self.graph.set(path, value)
+        return {"y": x}
+
+
+def test_a_result_computed_from_inputs_changed_meanwhile_is_not_cached():
+    # src -> mid -> end; mid's compute changes src's input after reading it.
+    g = Graph()
+    g.add(GAdd(), "src")
+    mid = GEditsUpstream()
+    g.add(mid, "mid")
+    g.add(GScale(1.0), "end")
+    g.connect("src.sum", "mid.x")
+    g.connect("mid.y", "end.x")
+    mid.graph, mid.edit = g, ("src.a", 5.0)
+    assert g.get("end.y") == 0.0  # computed from what src held when read
+    # The edit made meanwhile is seen by the next pull, not hidden by a stale cache.
+    assert g.get("end.y") == 5.0
+    g.set("src.a", 2.0)
+    assert g.get("end.y") == 2.0
+
+
+def test_invalidation_reaches_past_an_uncached_node():
+    g = Graph()
+    for n in ("a", "b", "c"):
+        g.add(GScale(1.0), n)
+    g.connect("a.y", "b.x")
+    g.connect("b.y", "c.x")
+    g.set("a.x", 1.0)
+    assert g.get("c.y") == 1.0
+    g._cache.pop("b")  # a cache dropped out of order (what a race left behind)
+    g.set("a.x", 3.0)
+    assert g.get("c.y") == 3.0
