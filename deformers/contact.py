@@ -153,9 +153,10 @@ class LipContact:
         number("margin", margin, zero_ok=True)
         if proximity is not None:
             number("proximity", proximity)
-        for name, k, least in (("iterations", iterations, 1), ("rings", rings, 0)):
-            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < least:
-                raise RigError(f"{name} must be an integer >= {least}, got {k!r}")
+        # Bounded, since they may come from an edited rig file.
+        for name, k, least, most in (("iterations", iterations, 1, 1000), ("rings", rings, 0, 64)):
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not least <= k <= most:
+                raise RigError(f"{name} must be an integer from {least} to {most}, got {k!r}")
         self.mesh, self.flags = mesh, flags.astype(np.int64)
         self.depth, self.margin = float(depth), float(margin)
         self.proximity = None if proximity is None else float(proximity)

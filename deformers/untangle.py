@@ -91,9 +91,12 @@ class Untangle:
         if faces.shape != (mesh.n_faces,) or faces.dtype != bool:
             raise RigError(f"faces must be a boolean mask over the {mesh.n_faces} faces, got "
                            f"{faces.dtype} of shape {faces.shape}")
-        for name, v in (("rings", rings), ("iterations", iterations), ("patience", patience)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise RigError(f"{name} must be a positive integer, got {v!r}")
+        # Bounded, since they may come from an edited rig file: a billion rings
+        # or rounds would hang a pose.
+        for name, v, most in (("rings", rings, 64), ("iterations", iterations, 10_000),
+                              ("patience", patience, 10_000)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= most:
+                raise RigError(f"{name} must be an integer from 1 to {most}, got {v!r}")
         self.mesh, self.faces = mesh, faces
         self.rings, self.iterations, self.patience = int(rings), int(iterations), int(patience)
         tri, tri_face = mesh.triangles
@@ -190,7 +193,10 @@ class Untangle:
 
     def _grow(self, region: np.ndarray) -> np.ndarray:
         for _ in range(self.rings):
-            region = region | (self.graph @ region.astype(np.float64) > 0)
+            grown = region | (self.graph @ region.astype(np.float64) > 0)
+            if np.array_equal(grown, region):
+                break
+            region = grown
         return region
 
     def apply(self, points) -> np.ndarray:

@@ -34,7 +34,6 @@ from __future__ import annotations
 import json
 import os
 import threading
-import zipfile
 import time
 from collections.abc import Callable, Iterable, Mapping
 from contextlib import contextmanager
@@ -45,7 +44,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import FormatError, GraphError
-from .io import atomic_write
+from .io import NpzArrays, atomic_write, read_json
 from .mesh import PolyMesh
 
 FORMAT = "facerig.graph"
@@ -303,9 +302,11 @@ def loading(type_name: str):
     """
     try:
         yield
-    except FormatError:
-        raise
-    except (KeyError, TypeError, IndexError, ValueError) as e:
+    except FormatError as e:
+        if f"node type {type_name}" in str(e):
+            raise
+        raise FormatError(f"node type {type_name}: {e}") from e
+    except (KeyError, TypeError, IndexError, ValueError, AttributeError, OverflowError) as e:
         raise FormatError(f"node type {type_name}: malformed saved data ({e})") from e
 
 
@@ -644,7 +645,10 @@ class Graph:
         if isinstance(value, np.ndarray):
             value = _frozen(value.copy())
         elif ptype.convert is not None:
-            value = ptype.convert(value)
+            try:
+                value = ptype.convert(value)
+            except OverflowError:  # float(10**400)
+                raise GraphError(f"{path} ({p.type}): {value!r} is too large") from None
         key = (name, port)
         if key in self._values and _same(self._values[key], value):
             return
@@ -792,7 +796,7 @@ class Graph:
             if not isinstance(node_data, dict) or not isinstance(values, dict):
                 raise FormatError(f"graph node {name!r}: 'data' and 'values' must be objects")
             prefix = f"nodes/{name}/"
-            own = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+            own = _Prefixed(arrays, prefix)
             try:
                 graph.add(ntype.from_json(node_data, own, context), name)
             except (GraphError, TypeError) as e:  # TypeError: parameters the class does not take
@@ -845,11 +849,32 @@ class Graph:
         try:
             return cls.from_json(doc, arrays, context)
         except FormatError as e:
+            if str(e).startswith(os.fspath(path)):  # already names the file (or its sidecar)
+                raise
             raise FormatError(f"{os.fspath(path)}: {e}") from e
 
 
 # --------------------------------------------------------------------------
 # Values, arrays and files (shared with facerig.rig)
+
+
+class _Prefixed(Mapping):
+    """The arrays under ``prefix``, without it, looked up (and so read) on demand."""
+
+    def __init__(self, arrays: Mapping[str, np.ndarray], prefix: str):
+        self._arrays, self._prefix = arrays, prefix
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if not isinstance(key, str):
+            raise KeyError(key)
+        return self._arrays[self._prefix + key]
+
+    def __iter__(self):
+        n = len(self._prefix)
+        return (k[n:] for k in self._arrays if k.startswith(self._prefix))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -937,21 +962,18 @@ def read_document(path: str | os.PathLike, fmt: str, version: int) -> tuple[dict
     doc : dict
         The JSON object, whose ``"format"`` is `fmt` and ``"version"`` at
         most `version`.
-    arrays : dict
-        The sidecar's arrays (empty without a sidecar).
+    arrays : mapping
+        The sidecar's arrays (empty without a sidecar), each read and
+        checked only when looked up (:class:`facerig.io.NpzArrays`).
 
     Raises
     ------
     FormatError
-        Naming the file, for unreadable JSON, another format, or a version
-        newer than `version`.
+        Naming the file, for a file that is not regular or too large,
+        unreadable JSON, another format, or a version newer than `version`.
     """
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise FormatError(f"{path}: cannot read JSON: {e}") from e
+    doc = read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != fmt:
         got = doc.get("format") if isinstance(doc, dict) else None
         raise FormatError(f"{path}: not a {fmt} file (format {got!r})")
@@ -960,12 +982,7 @@ def read_document(path: str | os.PathLike, fmt: str, version: int) -> tuple[dict
         raise FormatError(f"{path}: invalid version {v!r}")
     if v > version:
         raise FormatError(f"{path}: {fmt} version {v} is newer than this facerig reads ({version})")
-    arrays = {}
     sidecar = path + ".npz"
-    if os.path.exists(sidecar):
-        try:
-            with np.load(sidecar, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise FormatError(f"{sidecar}: cannot read arrays: {e}") from e
+    # Arrays are read when a node asks for them, each checked first (see NpzArrays).
+    arrays = NpzArrays(sidecar) if os.path.exists(sidecar) else {}
     return doc, arrays

@@ -26,7 +26,8 @@ import os
 import re
 import secrets
 import warnings
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
@@ -36,8 +37,8 @@ import numpy as np
 from .errors import FormatError, MeshError
 from .mesh import PolyMesh
 
-__all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh",
-           "MESH_EXTENSIONS", "USD_EXTENSIONS"]
+__all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh", "read_json", "parse_json",
+           "check_regular_file", "NpzArrays", "MESH_EXTENSIONS", "USD_EXTENSIONS"]
 
 #: Extensions read and written through pymeshlab / numpy.
 MESH_EXTENSIONS = (".obj", ".ply", ".off")
@@ -203,8 +204,85 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
 # -- reading --------------------------------------------------------------
 
 
+#: Largest JSON file (rig, graph, curvenet, landmarks) read, in bytes.
+MAX_JSON_BYTES = 512 * 2**20
+#: Largest mesh file read, in bytes.
+MAX_MESH_BYTES = 4 * 2**30
+#: Largest single array read from an ``.npz`` sidecar, in bytes (as declared
+#: by its header, checked before anything is decompressed).
+MAX_ARRAY_BYTES = 2 * 2**30
+#: Most arrays an ``.npz`` sidecar may hold.
+MAX_ARRAYS = 10_000
+
+
+def check_regular_file(path: str | os.PathLike, limit: int, error=FormatError) -> int:
+    """Refuse anything but a regular file of at most `limit` bytes; return its size.
+
+    A device (``/dev/zero``), a FIFO or a folder would be read without end
+    or block; a file larger than any facerig writes is refused before it is
+    read.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    limit : int
+        Largest size accepted, in bytes.
+    error : type
+        The exception class to raise (a :class:`FacerigError`).
+
+    Returns
+    -------
+    int
+        The file's size in bytes.
+
+    Example
+    -------
+    >>> try:
+    ...     check_regular_file("/dev/zero", 100)
+    ... except FormatError as e:
+    ...     print(e)
+    /dev/zero: not a regular file
+    """
+    import stat
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise error(f"{os.fspath(path)}: cannot read ({e.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{os.fspath(path)}: not a regular file")
+    if st.st_size > limit:
+        raise error(f"{os.fspath(path)}: the file is {st.st_size} bytes, more than the {limit} "
+                    "bytes facerig reads")
+    return st.st_size
+
+
+def parse_json(text: str | bytes, where: str):
+    """Parse JSON text, turning every failure into one :class:`FormatError` naming `where`.
+
+    Besides syntax errors this covers nesting too deep for the parser
+    (``RecursionError``) and integers too long to convert (``ValueError``).
+
+    Example
+    -------
+    >>> parse_json('[1, 2]', "x.json")
+    [1, 2]
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise FormatError(f"{where}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except UnicodeDecodeError:
+        raise FormatError(f"{where}: invalid JSON (not UTF-8 text)") from None
+    except RecursionError:
+        raise FormatError(f"{where}: invalid JSON (nested too deeply)") from None
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise FormatError(f"{where}: invalid JSON ({e})") from None
+
+
 def read_json(path: str | os.PathLike):
     """Parse a JSON file, turning failures into one clear :class:`FormatError`.
+
+    Only a regular file of at most :data:`MAX_JSON_BYTES` is read.
 
     Parameters
     ----------
@@ -222,13 +300,106 @@ def read_json(path: str | os.PathLike):
     {'a': 1}
     """
     path = Path(path)
+    check_regular_file(path, MAX_JSON_BYTES)
     try:
-        return json.loads(path.read_text())
+        with open(path, "rb") as f:
+            data = f.read(MAX_JSON_BYTES + 1)
     except OSError as e:
         raise FormatError(f"{path}: cannot read ({e.strerror})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        where = f" at line {e.lineno}, column {e.colno}: {e.msg}" if isinstance(e, json.JSONDecodeError) else ""
-        raise FormatError(f"{path}: invalid JSON{where}") from None
+    if len(data) > MAX_JSON_BYTES:
+        raise FormatError(f"{path}: more than the {MAX_JSON_BYTES} bytes facerig reads")
+    return parse_json(data, str(path))
+
+
+class NpzArrays(Mapping):
+    """The arrays of an ``.npz`` file, each checked and read only when asked for.
+
+    Opening reads the zip directory only. An array's ``.npy`` header (dtype,
+    shape) is checked before its data is decompressed: plain numbers only
+    (no object or structured dtypes), at most :data:`MAX_ARRAY_BYTES`, and a
+    size agreeing with the zip entry's. So a tampered sidecar can neither
+    unpickle nor exhaust memory, and arrays nobody reads are never inflated.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Raises
+    ------
+    FormatError
+        Naming the file (and the array), when it cannot be read as such.
+
+    Example
+    -------
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / "a.npz"; np.savez(p, x=np.arange(3))
+    >>> NpzArrays(p)["x"].tolist()
+    [0, 1, 2]
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        size = check_regular_file(self.path, MAX_ARRAYS * MAX_ARRAY_BYTES)
+        try:
+            with zipfile.ZipFile(self.path) as z:
+                infos = z.infolist()
+        except (OSError, zipfile.BadZipFile, ValueError, EOFError) as e:
+            raise FormatError(f"{self.path}: cannot read arrays: {e}") from None
+        if len(infos) > MAX_ARRAYS:
+            raise FormatError(f"{self.path}: {len(infos)} arrays, more than the {MAX_ARRAYS} facerig reads")
+        self._infos = {}
+        for info in infos:
+            if not info.filename.endswith(".npy"):
+                raise FormatError(f"{self.path}: cannot read arrays: member {info.filename!r} is not an .npy array")
+            self._infos[info.filename[:-4]] = info
+        self._size = size
+        self._loaded: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._loaded:
+            info = self._infos[key]  # KeyError for a missing array, as a dict
+            self._loaded[key] = self._read(key, info)
+        return self._loaded[key]
+
+    def __iter__(self):
+        return iter(self._infos)
+
+    def __len__(self) -> int:
+        return len(self._infos)
+
+    def _read(self, key: str, info) -> np.ndarray:
+        fmt = np.lib.format
+        where = f"{self.path}: cannot read arrays: {key!r}"
+        try:
+            with zipfile.ZipFile(self.path) as z, z.open(info) as f:
+                version = fmt.read_magic(f)
+                if version == (1, 0):
+                    shape, fortran, dtype = fmt.read_array_header_1_0(f, max_header_size=10_000)
+                elif version == (2, 0):
+                    shape, fortran, dtype = fmt.read_array_header_2_0(f, max_header_size=10_000)
+                else:
+                    raise ValueError(f"unsupported .npy version {version}")
+                if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None \
+                        or dtype.kind not in "biufc":
+                    raise FormatError(f"{where}: dtype {dtype} is not plain numbers")
+                count = int(np.prod(shape, dtype=object))
+                nbytes = count * dtype.itemsize
+                if nbytes > MAX_ARRAY_BYTES:
+                    raise FormatError(f"{where}: declares shape {shape} ({nbytes} bytes), more than "
+                                      f"the {MAX_ARRAY_BYTES} bytes facerig reads")
+                if info.file_size != f.tell() + nbytes:
+                    raise FormatError(f"{where}: declares shape {shape} but holds "
+                                      f"{info.file_size - f.tell()} bytes of data, not {nbytes}")
+                data = f.read(nbytes)
+        except FormatError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, SyntaxError) as e:
+            raise FormatError(f"{where}: {e}") from None
+        if len(data) != nbytes:
+            raise FormatError(f"{where}: truncated")
+        a = np.frombuffer(data, dtype=dtype, count=count)
+        a = a.reshape(shape[::-1]).T if fortran else a.reshape(shape)
+        return a.copy()
 
 
 def _check_readable(path: Path) -> str:
@@ -239,6 +410,7 @@ def _check_readable(path: Path) -> str:
         raise MeshError(f"{path}: no such file")
     if not path.is_file():
         raise MeshError(f"{path}: not a file")
+    check_regular_file(path, MAX_MESH_BYTES, MeshError)
     if not os.access(path, os.R_OK):
         raise MeshError(f"{path}: not readable (permission denied)")
     if path.stat().st_size == 0:

@@ -18,6 +18,12 @@ from .errors import CurvenetError
 from .spline import CatmullRom
 
 
+#: Most samples per mean edge length, and most samples in all (bounds for
+#: values read from files: a density of a million would exhaust memory).
+MAX_DENSITY = 1000.0
+MAX_SAMPLES = 2_000_000
+
+
 @dataclass(frozen=True)
 class Raster:
     """A rasterized curvenet.
@@ -80,12 +86,17 @@ def rasterize(net: Curvenet, density: float = 5.0) -> Raster:
     """
     if not net.curves:
         raise CurvenetError("the curvenet has no curves to rasterize")
-    if not (np.isfinite(density) and density > 0):
-        raise CurvenetError(f"density must be a positive number, got {density!r}")
+    if not (np.isfinite(density) and 0 < density <= MAX_DENSITY):
+        raise CurvenetError(f"density must be a number in (0, {MAX_DENSITY}] samples per mean edge, "
+                            f"got {density!r}")
     mean_edge = net.mesh.mean_edge_length()
     rows, cols, vals, curve_of, params, slices = [], [], [], [], [], []
     start = 0
-    for k, (c, spline) in enumerate(zip(net.curves, curve_splines(net))):
+    splines = curve_splines(net)
+    total = sum(density * sp_.length() / mean_edge for sp_ in splines)
+    if not total <= MAX_SAMPLES:
+        raise CurvenetError(f"density {density!r} gives {total:.3g} samples, more than {MAX_SAMPLES}")
+    for k, (c, spline) in enumerate(zip(net.curves, splines)):
         count = max(ceil(density * spline.length() / mean_edge), 2 if not c.closed else 3)
         if not c.closed:
             count += 1          # both ends are samples

@@ -29,6 +29,13 @@ FORMAT = "facerig.rig"
 VERSION = 1
 
 
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an int too large for a float
+        return False
+
+
 @dataclass(frozen=True)
 class Control:
     """A named rig control with a default and a range.
@@ -70,7 +77,7 @@ class Control:
             raise RigError(f"control name must be a non-empty string, got {self.name!r}")
         for field in ("default", "min", "max"):
             x = getattr(self, field)
-            if not is_real_number(x) or not math.isfinite(x):
+            if not is_real_number(x) or not _finite(x):
                 raise RigError(f"control {self.name!r}: {field} must be a finite number, got {x!r}")
             object.__setattr__(self, field, float(x))  # frozen: normalise once here
         if self.min > self.max:
@@ -86,9 +93,14 @@ class Control:
         RigError
             For a non-number, NaN, or (without clamping) an out-of-range value.
         """
-        if not is_real_number(value) or math.isnan(value):
+        if not is_real_number(value):
             raise RigError(f"control {self.name!r}: value must be a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an int beyond float's range: out of range, or clamped
+            value = math.inf if value > 0 else -math.inf
+        if math.isnan(value):
+            raise RigError(f"control {self.name!r}: value must be a number, got {value!r}")
         if self.min <= value <= self.max:
             return value
         if self.clamp:
@@ -301,9 +313,24 @@ class Rig:
         FormatError
             For missing or malformed fields.
         """
+        if not isinstance(data, Mapping):
+            raise FormatError("rig data must be an object")
         missing = [k for k in ("controls", "control_inputs", "output", "graph") if k not in data]
         if missing:
             raise FormatError(f"rig data lacks {', '.join(missing)}")
+        for field, kind, what, optional in (
+                ("controls", list, "a list of objects", False), ("control_inputs", dict, "an object", False),
+                ("output", str, "a string", False), ("graph", dict, "an object", False),
+                ("expressions", dict, "an object", True), ("metadata", dict, "an object", True)):
+            value = data.get(field)
+            if not (isinstance(value, kind) or (optional and value is None)):
+                raise FormatError(f"rig field '{field}' must be {what}, got {type(value).__name__}")
+        for i, c in enumerate(data["controls"]):
+            if not isinstance(c, dict):
+                raise FormatError(f"rig field 'controls[{i}]' must be an object, got {type(c).__name__}")
+        for name, values in (data.get("expressions") or {}).items():
+            if not isinstance(values, dict):
+                raise FormatError(f"rig field 'expressions.{name}' must be an object, got {type(values).__name__}")
         rest = data.get("rest_points")
         if rest is not None:
             if rest != {"$array": "rest_points"} or "rest_points" not in arrays:
@@ -314,6 +341,8 @@ class Rig:
             return cls(Graph.from_json(data["graph"], arrays, context), controls, data["control_inputs"],
                        data["output"], rest, data.get("expressions"), data.get("metadata"))
         except (TypeError, AttributeError, RigError) as e:
+            raise FormatError(f"invalid rig: {e}") from e
+        except (KeyError, ValueError, IndexError, OverflowError) as e:
             raise FormatError(f"invalid rig: {e}") from e
 
     def save(self, path: str | os.PathLike) -> None:
@@ -345,4 +374,9 @@ class Rig:
         try:
             return cls.from_json(doc, arrays, context)
         except FormatError as e:
+            if str(e).startswith(os.fspath(path)):  # already names the file (or its sidecar)
+                raise
             raise FormatError(f"{os.fspath(path)}: {e}") from e
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as e:
+            # A check a subclass's from_json lacks: still one line naming the file.
+            raise FormatError(f"{os.fspath(path)}: malformed rig data ({type(e).__name__}: {e})") from e

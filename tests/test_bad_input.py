@@ -425,7 +425,7 @@ def _tamper(saved_rig, value) -> None:
 
 def test_rig_npz_with_object_array_refused(saved_rig):
     _tamper(saved_rig, np.array([{"evil": 1}, None], dtype=object))
-    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays.*(pickle|Object)"):
+    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays: 'values/s\.x': dtype object is not plain numbers"):
         Rig.load(saved_rig)
 
 
@@ -437,7 +437,7 @@ def test_rig_npz_garbage(saved_rig):
 
 def test_rig_npz_array_of_wrong_type(saved_rig):
     _tamper(saved_rig, np.array(["a", "b"]))
-    with pytest.raises(FormatError, match=r"r\.rig\.json: graph value s\.x"):
+    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays: 'values/s\.x': dtype <U1"):
         Rig.load(saved_rig)
 
 

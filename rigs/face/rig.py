@@ -29,8 +29,8 @@ from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
 from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
-from facerig.errors import FormatError, RigError
-from facerig.graph import Graph, Node, Port, loading, register_node
+from facerig.errors import CurvenetError, FormatError, MeshError, RigError
+from facerig.graph import Graph, Node, Port, is_real_number, loading, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
 from facerig.remap import RemapNode, RemapSpline
@@ -230,8 +230,13 @@ class MouthPoser(Node):
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
+        net = _context(context)["curvenet"]
         with loading(cls.type_name):
-            return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"])
+            rest, rest_world = arrays["rest"], arrays["rest_world"]
+            if rest.shape != (net.n_points, 3) or rest_world.shape != (2, 4, 4):
+                raise FormatError(f"node type {cls.type_name}: rest {rest.shape} and rest_world "
+                                  f"{rest_world.shape} must have shapes ({net.n_points}, 3) and (2, 4, 4)")
+            return cls(rest, MouthFrame.from_json(data["frame"]), rest_world)
 
 
 @register_node
@@ -251,6 +256,9 @@ class FaceOutput(Node):
         self.rest = np.asarray(rest, float)
         self.held = np.asarray(held, bool)
         self.held_jaw = np.asarray(held_jaw, float)
+        if self.held.shape != (len(self.rest),) or self.held_jaw.shape != (len(self.rest),):
+            raise RigError(f"FaceOutput: held and held_jaw must have shape ({len(self.rest)},), got "
+                           f"{self.held.shape} and {self.held_jaw.shape}")
         # The mover keeps held points at rest, so only those following the jaw change.
         self._jaw = np.flatnonzero(self.held & (self.held_jaw > 0))
         self._jaw_rest = self.rest[self._jaw]
@@ -273,7 +281,8 @@ class FaceOutput(Node):
     @classmethod
     def from_json(cls, data, arrays, context=None):
         ctx = _context(context)
-        return cls(ctx["mesh"].points, ctx["binding"].held, arrays["held_jaw"])
+        with loading(cls.type_name):
+            return cls(ctx["mesh"].points, ctx["binding"].held, arrays["held_jaw"])
 
 
 def _jaw_driver(frame: MouthFrame) -> JawDriver:
@@ -390,15 +399,31 @@ class FaceRig(Rig):
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
+        fr = data.get("face_rig") if isinstance(data, Mapping) else None
+        if not isinstance(fr, dict):
+            raise FormatError(f"field 'face_rig' must be an object, got {type(fr).__name__}")
+        meta = data.get("metadata")
+        if not isinstance(meta, dict) or not isinstance(meta.get("landmark_vertices"), dict):
+            raise FormatError("field 'metadata' must be an object with the 'landmark_vertices' of the rig")
+        for k in ("curvenet", "frame", "kappa", "density"):
+            if fr.get(k) is None:
+                raise FormatError(f"face rig file lacks 'face_rig.{k}'")
+        for k in ("kappa", "density"):
+            if not is_real_number(fr[k]) or not abs(fr[k]) < 1e300:
+                raise FormatError(f"field 'face_rig.{k}' must be a finite number, got {fr[k]!r}")
         try:
-            fr = data["face_rig"]
             mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
-            net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
-            frame = MouthFrame.from_json(fr["frame"])
-            kappa, density = float(fr["kappa"]), float(fr["density"])
         except KeyError as e:
-            raise FormatError(f"face rig file lacks {e}") from None
-        binding = Binding(mesh, net, kappa=kappa, density=density)
+            raise FormatError(f"face rig file lacks the array {e}") from None
+        except MeshError as e:
+            raise FormatError(f"the rig's mesh (rest_points, mesh_face_counts, mesh_face_indices): {e}") from None
+        net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
+        frame = MouthFrame.from_json(fr["frame"])
+        kappa, density = float(fr["kappa"]), float(fr["density"])
+        try:
+            binding = Binding(mesh, net, kappa=kappa, density=density)
+        except CurvenetError as e:
+            raise FormatError(f"field 'face_rig': {e}") from None
         ctx = {"mesh": mesh, "curvenet": net, "binding": binding}
         base = Rig.from_json(data, arrays, ctx)
         for name, (src, keys) in NET_REMAPS.items():

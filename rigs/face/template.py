@@ -28,7 +28,8 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from facerig.curvenet import Curvenet
-from facerig.errors import RigError
+from facerig.errors import FormatError, RigError
+from facerig.graph import is_real_number
 from facerig.mesh import PolyMesh
 
 from .seam import LipSeam, landmark_vertices
@@ -67,7 +68,39 @@ class MouthFrame:
 
     @classmethod
     def from_json(cls, d: dict) -> "MouthFrame":
-        return cls(**{k: (np.asarray(v, float) if isinstance(v, list) else float(v)) for k, v in d.items()})
+        """Rebuild from :meth:`to_json`, checking every field (it may come from an edited file).
+
+        Raises
+        ------
+        FormatError
+            For a missing or extra field, a vector that is not three finite
+            numbers, a length that is not a positive finite number, or axes
+            that are not orthonormal.
+        """
+        if not isinstance(d, dict):
+            raise FormatError(f"mouth frame must be an object, got {type(d).__name__}")
+        fields = list(cls.__dataclass_fields__)
+        missing, extra = [k for k in fields if k not in d], [k for k in d if k not in fields]
+        if missing or extra:
+            raise FormatError(f"mouth frame: fields {', '.join(map(repr, missing))} missing" if missing
+                              else f"mouth frame: unknown fields {', '.join(map(repr, extra))}")
+        values = {}
+        for k in fields:
+            v = d[k]
+            if k in ("centre", "x", "y", "z"):
+                ok = (isinstance(v, list) and len(v) == 3
+                      and all(is_real_number(c) and abs(c) < 1e300 for c in v))
+                if not ok:
+                    raise FormatError(f"mouth frame: field {k!r} must be three finite numbers, got {v!r}")
+                values[k] = np.array(v, float)
+            else:
+                if not (is_real_number(v) and 0 < v < 1e300):
+                    raise FormatError(f"mouth frame: field {k!r} must be a positive finite number, got {v!r}")
+                values[k] = float(v)
+        axes = np.stack([values["x"], values["y"], values["z"]])
+        if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6):
+            raise FormatError("mouth frame: axes 'x', 'y', 'z' are not orthonormal")
+        return cls(**values)
 
 
 def mouth_frame(landmarks: dict) -> MouthFrame:
