@@ -677,8 +677,9 @@ def _off_bad_token(path: Path, text: bytes, tok_line: np.ndarray) -> None:
 
 
 _SLASH_TAIL = re.compile(rb"/\S*")
-_V_LINE = re.compile(rb"^v[ \t]+([^\n]*)", re.M)
-_F_LINE = re.compile(rb"^f[ \t]+([^\n]*)", re.M)
+# Lines may be indented (pymeshlab and other readers accept that).
+_V_LINE = re.compile(rb"^[ \t]*v[ \t]+([^\n]*)", re.M)
+_F_LINE = re.compile(rb"^[ \t]*f[ \t]+([^\n]*)", re.M)
 
 
 def _line_of(data: bytes, pattern: re.Pattern, k: int) -> tuple[int, str]:
@@ -706,6 +707,8 @@ def _read_obj(path: Path) -> PolyMesh:
     reads the file once.
     """
     data = path.read_bytes()
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark: spaces keep the offsets
+        data = b"   " + data[3:]
     vrows = _V_LINE.findall(data)
     if not vrows:
         raise MeshError(f"{path}: no vertex ('v') lines; not an OBJ mesh, or a garbled file")

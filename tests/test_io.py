@@ -464,3 +464,22 @@ def test_asset_round_trip(tmp_path, ext):
     assert back.n_components == m.n_components
     if ext != ".ply":
         assert np.array_equal(back.face_indices, m.face_indices)
+
+
+def test_obj_indented_lines_and_bom_are_read(tmp_path):
+    text = ("\ufeff# indented, as some exporters write\n  v 0 0 0\n\tv 1 0 0\n v 1 1 0\nv 0 1 0\n"
+            "  f 1 2 3\n\tf 1 3 4\n")
+    (tmp_path / "i.obj").write_text(text, encoding="utf-8")
+    m = io.read_mesh(tmp_path / "i.obj")
+    assert m.n_points == 4 and m.n_faces == 2
+    assert m.face_indices.tolist() == [0, 1, 2, 0, 2, 3]
+    assert m.points.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+
+
+def test_obj_indented_bad_line_is_named(tmp_path):
+    (tmp_path / "b.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n   f 1 2 9\n")
+    with pytest.raises(MeshError, match=r"b\.obj, line 4: face refers to a point that does not exist"):
+        io.read_mesh(tmp_path / "b.obj")
+    (tmp_path / "c.obj").write_bytes(b"\xef\xbb\xbfv 0 0 zz\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"c\.obj, line 1: unreadable coordinates in 'v 0 0 zz'"):
+        io.read_mesh(tmp_path / "c.obj")
