@@ -7,6 +7,7 @@ the traceback).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -69,10 +70,56 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def check_targets(targets, inputs, force: bool = False) -> None:
+    """Refuse to write over an input, a non-file, or (without `force`) a read-only file.
+
+    Parameters
+    ----------
+    targets : list of path
+        Files the command will write.
+    inputs : list of path
+        Files the command reads (a target may not be one of them, by any name).
+    force : bool
+        Replace read-only targets.
+
+    Raises
+    ------
+    FacerigError
+        Naming the target.
+
+    Example
+    -------
+    >>> check_targets([Path("/tmp/new.rig.json")], [Path("/tmp/head.obj")])
+    """
+    for t in map(Path, targets):
+        for i in map(Path, inputs):
+            if _same_file(t, i) or t.resolve() == i.resolve():
+                raise FacerigError(f"{t}: is an input of this command ({i}); refusing to overwrite it")
+        if t.exists() or t.is_symlink():
+            if not t.is_file():
+                raise FacerigError(f"{t}: exists and is not a regular file; refusing to replace it")
+            if not force and not os.access(t, os.W_OK):
+                raise FacerigError(f"{t}: is read-only; refusing to replace it (use --force)")
+
+
+RIG_SUFFIX = ".rig.json"
+
+
 def cmd_build(args) -> int:
     from rigs.face import build
 
     from .io import read_mesh
+    out = Path(args.out)
+    if not out.name.endswith(RIG_SUFFIX) or out.name == RIG_SUFFIX:
+        raise FacerigError(f"{out}: a rig file name must end with {RIG_SUFFIX} (e.g. head{RIG_SUFFIX})")
+    check_targets([out, Path(f"{out}.npz")], [args.mesh, args.landmarks], args.force)
     mesh = read_mesh(args.mesh)
     _progress(f"building the rig on {args.mesh} ({mesh.n_points} points, {mesh.n_faces} faces)")
     rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle)
@@ -105,6 +152,7 @@ def _check_out_extension(path: Path) -> None:
 def cmd_pose(args) -> int:
     from rigs.face import load
     _check_out_extension(Path(args.out))
+    check_targets([Path(args.out)], [args.rig, f"{args.rig}.npz"], args.force)
     rig = load(args.rig)
     if args.expression:
         if args.expression not in rig.expressions:
@@ -150,17 +198,19 @@ def parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build a rig on a mesh from landmarks")
     b.add_argument("mesh")
     b.add_argument("--landmarks", required=True)
-    b.add_argument("--out", required=True, help="rig file to write (JSON + .npz)")
+    b.add_argument("--out", required=True, help="rig file to write, NAME.rig.json (JSON + .npz)")
     b.add_argument("--no-contact", action="store_true",
                    help="leave out the lip-contact node (faster posing; lips may pass through each other)")
     b.add_argument("--no-untangle", action="store_true",
                    help="leave out the untangle node (faster posing; skin may fold through itself)")
+    b.add_argument("--force", action="store_true", help="replace a read-only rig file")
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")
     q.add_argument("--expression")
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
+    q.add_argument("--force", action="store_true", help="replace a read-only output file")
     q.set_defaults(run=cmd_pose)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
@@ -177,6 +227,11 @@ def main(argv=None) -> int:
         if args.debug:
             raise
         print(f"facerig: error: {e}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        if args.debug:
+            raise
+        print("facerig: error: out of memory", file=sys.stderr)
         return 1
     except BrokenPipeError:
         # The reader went away (e.g. `facerig info RIG | head`): nothing to report.

@@ -143,6 +143,10 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
             f.flush()
             os.fsync(f.fileno())
         _commit(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        _name_target(e, tmp, path)
+        raise
     except BaseException:
         _remove_quietly(tmp)
         raise
@@ -196,9 +200,21 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         finally:
             os.close(fd)
         _commit(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        _name_target(e, tmp, path)
+        raise
     except BaseException:
         _remove_quietly(tmp)
         raise
+
+
+def _name_target(e: OSError, tmp: Path, path: Path) -> None:
+    # The temporary file is an implementation detail: errors name the target.
+    if e.filename is None or os.fspath(e.filename) == os.fspath(tmp):
+        e.filename = os.fspath(path)
+    if e.filename2 is not None and os.fspath(e.filename2) == os.fspath(tmp):
+        e.filename2 = None
 
 
 # -- reading --------------------------------------------------------------

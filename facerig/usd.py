@@ -175,7 +175,7 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
         try:
             ok = stage.GetRootLayer().Export(str(tmp))
         except Tf.ErrorException as e:
-            raise MeshError(f"{path}: USD could not write the stage ({e})") from None
+            raise MeshError(f"{path}: USD could not write the stage ({_usd_reason(e, tmp, path)})") from None
         if not ok:
             raise MeshError(f"{path}: USD could not write the stage")
 
@@ -280,6 +280,21 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
 
 
 # -- reading --------------------------------------------------------------
+
+
+_OS_REASONS = ("No space left on device", "Disk quota exceeded", "Permission denied",
+               "Read-only file system", "File too large", "Input/output error")
+
+
+def _usd_reason(e: Exception, tmp: Path, path: Path) -> str:
+    """One line out of USD's many-line error report, naming the target, not the temporary file."""
+    text = str(e)
+    for reason in _OS_REASONS:
+        if reason in text:
+            return reason
+    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), "unknown error")
+    first = first.replace(str(tmp), str(path))
+    return first if len(first) <= 200 else first[:197] + "..."
 
 
 def _open_stage(path: Path) -> Usd.Stage:

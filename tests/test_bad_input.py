@@ -501,9 +501,9 @@ def test_cli_bad_landmarks_file(capsys, tmp_path, face):
     write_mesh(tmp_path / "f.ply", face[0])
     (tmp_path / "lm.json").write_text('{"landmarks": ')
     code, err = cli(capsys, "build", str(tmp_path / "f.ply"), "--landmarks", str(tmp_path / "lm.json"),
-                    "--out", str(tmp_path / "r.json"))
+                    "--out", str(tmp_path / "r.rig.json"))
     assert code == 1 and "lm.json: invalid JSON at line 1" in err
-    assert not (tmp_path / "r.json").exists()
+    assert not (tmp_path / "r.rig.json").exists()
 
 
 def test_cli_unknown_output_extension_fails_before_posing(capsys, tmp_path, face_rig_file):

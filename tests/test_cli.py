@@ -59,7 +59,7 @@ def test_errors_are_one_line_without_traceback(demo, tmp_path):
     assert r.stderr.strip().count("\n") == 0
     r = run("pose", rig, "--expression", "yawn", "--out", str(tmp_path / "x.obj"))
     assert r.returncode == 1 and "smile" in r.stderr
-    r = run("build", str(tmp_path / "missing.obj"), "--landmarks", "x.json", "--out", "r.json")
+    r = run("build", str(tmp_path / "missing.obj"), "--landmarks", "x.json", "--out", "r.rig.json")
     assert r.returncode == 1 and "missing.obj" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.obj").exists()
 
