@@ -211,6 +211,8 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
 
 def _name_target(e: OSError, tmp: Path, path: Path) -> None:
     # The temporary file is an implementation detail: errors name the target.
+    if e.filename is None and e.errno is None:  # a bare OSError("message"): leave its text alone
+        return
     if e.filename is None or os.fspath(e.filename) == os.fspath(tmp):
         e.filename = os.fspath(path)
     if e.filename2 is not None and os.fspath(e.filename2) == os.fspath(tmp):
