@@ -562,3 +562,29 @@ def test_300_random_poses_keep_memory_flat(face):
         last = points
     # 300 leaked copies of the posed points alone would be ~14 MB.
     assert current_rss_mb() - before < 3.0
+
+
+def test_swapped_mouth_corners_are_named(face):
+    from rigs.face import build
+    m, lm = face
+    swapped = dict(lm, mouth_corner_l=lm["mouth_corner_r"], mouth_corner_r=lm["mouth_corner_l"])
+    with pytest.raises(RigError, match="mouth corners look swapped.*exchange mouth_corner_l and mouth_corner_r"):
+        build(m, swapped)
+
+
+def test_swapped_corners_on_ict(ict_mesh, ict_landmarks):
+    from rigs.face import build
+    lm = dict(ict_landmarks, mouth_corner_l=ict_landmarks["mouth_corner_r"],
+              mouth_corner_r=ict_landmarks["mouth_corner_l"])
+    with pytest.raises(RigError, match="mouth corners look swapped"):
+        build(ict_mesh, lm)
+
+
+def test_a_face_turned_around_is_not_taken_for_swapped_corners(face):
+    # Rotating the head (here half a turn about y: it looks down -z) keeps left and right.
+    from rigs.face import build
+    m, lm = face
+    R = np.diag([-1.0, 1.0, -1.0])
+    rig = build(m.with_points(m.points @ R.T), {k: (np.asarray(v) @ R.T).tolist() for k, v in lm.items()},
+                contact=False, untangle=False)
+    assert np.abs(rig.pose(jaw_open=1.0) - rig.mesh.points).max() > 0

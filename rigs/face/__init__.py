@@ -33,6 +33,29 @@ def read_landmarks(path) -> dict:
     return lm
 
 
+def _check_sides(lm: dict) -> None:
+    """Refuse left/right corners given the wrong way round, by what it does to the frame.
+
+    With the corners right, x (right → left corner) × y (lip bottom → top)
+    points out of the face, so the nose, lips and chin lie in front of the
+    corners; swapped, every one of them lies behind. This needs only the
+    landmarks, not the mesh's orientation or units.
+    """
+    left, right = (np.asarray(lm[k], float) for k in ("mouth_corner_l", "mouth_corner_r"))
+    x = left - right
+    y = np.asarray(lm["upper_lip_top"], float) - np.asarray(lm["lower_lip_bottom"], float)
+    z = np.cross(x, y)
+    if not np.linalg.norm(z) > 0:
+        return  # coincident corners or a flat mouth: mouth_frame names it
+    front = ("nose_tip", "upper_lip_top", "upper_lip_center", "lower_lip_center", "chin")
+    depth = np.array([(np.asarray(lm[k], float) - 0.5 * (left + right)) @ z for k in front])
+    if (depth < 0).sum() > len(front) // 2:
+        raise RigError("the mouth corners look swapped: with mouth_corner_l at the character's left "
+                       "(+x of the face) the nose, lips and chin lie in front of the corners, but with "
+                       f"these landmarks {', '.join(k for k, d in zip(front, depth) if d < 0)} lie behind "
+                       "them; exchange mouth_corner_l and mouth_corner_r")
+
+
 def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
           contact: bool = True, untangle: bool = True) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
@@ -85,6 +108,7 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
             p = None
         if p is None or p.shape != (3,) or not np.isfinite(p).all():
             raise RigError(f"landmark '{k}' must be three finite numbers [x, y, z], got {lm[k]!r}")
+    _check_sides(lm)
     seam = find_lip_seam(mesh, lm)
     opened, removed = open_mouth(mesh, seam)
     frame = mouth_frame(lm)
