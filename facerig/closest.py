@@ -79,6 +79,7 @@ class SurfaceLocator:
         self._tri_face = tri_face
         self._tree = igl.AABB()
         self._tree.init(self._V, self._F)
+        self._ray_tree = None
 
     def project(self, queries) -> SurfacePoints:
         """Closest surface point of each query.
@@ -140,9 +141,31 @@ class SurfaceLocator:
         D = np.ascontiguousarray(np.atleast_2d(np.asarray(directions, dtype=np.float64)))
         if O.shape != D.shape or O.ndim != 2 or O.shape[1] != 3:
             raise MeshError(f"ray origins and directions must both be (K, 3), got {O.shape} and {D.shape}")
-        tri, t, _ = self._tree.intersect_ray_first(self._V, self._F, O, D)
-        hit = tri >= 0
+        if self._ray_tree is None:
+            # libigl's ray test has an absolute tolerance, so the same face in
+            # metres and in centimetres got different hits: cast in coordinates
+            # scaled to about unit size, by a power of two (an exact scaling).
+            size = float(np.abs(self._V).max(initial=0.0)) or 1.0
+            self._ray_scale = 2.0 ** np.round(np.log2(size))
+            self._ray_V = np.ascontiguousarray(self._V / self._ray_scale)
+            self._ray_tree = igl.AABB()
+            self._ray_tree.init(self._ray_V, self._F)
+        k = self._ray_scale
+        U = D / np.maximum(np.linalg.norm(D, axis=1, keepdims=True), 1e-300)
+        # A ray exactly along an edge (a symmetric face's mid-plane) can slip
+        # between its two triangles: cast it and four neighbours a hair
+        # apart, and keep the nearest hit.
+        e1 = np.cross(U, np.where(np.abs(U[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+        e2 = np.cross(U, e1)
+        On = O / k
+        best = np.full(len(O), np.inf)
+        for off in (0.0 * e1, e1, -e1, e2, -e2):
+            tri, t, _ = self._ray_tree.intersect_ray_first(
+                self._ray_V, self._F, np.ascontiguousarray(On + 1e-9 * off), np.ascontiguousarray(U))
+            best = np.where((tri >= 0) & (t < best), t, best)
+        hit = np.isfinite(best)
         pos = np.full(O.shape, np.nan)
-        pos[hit] = O[hit] + t[hit, None] * D[hit]
+        pos[hit] = O[hit] + (k * best[hit, None]) * U[hit]
         return hit, pos
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from facerig.errors import FormatError, RigError
+from facerig.graph import is_real_number
 from facerig.io import read_json
 from facerig.mesh import PolyMesh
 
@@ -18,19 +19,62 @@ LANDMARKS = ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_
              "upper_lip_top", "lower_lip_bottom", "chin", "nose_tip")
 
 
+#: Length units by name, in metres.
+UNITS = {"mm": 0.001, "cm": 0.01, "dm": 0.1, "m": 1.0, "in": 0.0254, "ft": 0.3048}
+#: The units the rig's settings are tuned in (the paper's): κ = 100 × the
+#: mean edge *in centimetres*, so a face in any units gets the same rig, scaled.
+REFERENCE_METERS_PER_UNIT = 0.01
+
+
+def meters_per_unit(units) -> float:
+    """Metres per mesh unit, from a unit name (``"mm"``, ``"cm"``, ``"dm"``, ``"m"``, ``"in"``, ``"ft"``)
+    or a positive number of metres.
+
+    Raises
+    ------
+    RigError
+        For an unknown name or a number that is not positive and finite.
+
+    Example
+    -------
+    >>> meters_per_unit("mm"), meters_per_unit(0.01)
+    (0.001, 0.01)
+    """
+    if isinstance(units, str):
+        if units.strip().lower() not in UNITS:
+            raise RigError(f"unknown units {units!r}; known: {', '.join(UNITS)} (or metres per unit as a number)")
+        return UNITS[units.strip().lower()]
+    if is_real_number(units) and 0 < units < 1e300:
+        return float(units)
+    raise RigError(f"units must be a unit name ({', '.join(UNITS)}) or a positive number of metres, got {units!r}")
+
+
+def _read_landmarks(path) -> tuple[dict, float | None]:
+    data = read_json(path)
+    lm = data.get("landmarks") if isinstance(data, dict) else None
+    if not isinstance(lm, dict):
+        raise FormatError(f"{path}: field 'landmarks' must be an object of name → [x, y, z]")
+    units = data.get("units")
+    if units is None:
+        return lm, None
+    try:
+        return lm, meters_per_unit(units)
+    except RigError as e:
+        raise FormatError(f"{path}: field 'units': {e}") from None
+
+
 def read_landmarks(path) -> dict:
     """Read a landmarks JSON file (``{"units": ..., "landmarks": {name: [x, y, z]}}``).
+
+    The ``units`` (see :func:`meters_per_unit`) are checked here and used by
+    :func:`build` when given a file.
 
     Raises
     ------
     FormatError
         Naming the file and what is wrong.
     """
-    data = read_json(path)
-    lm = data.get("landmarks") if isinstance(data, dict) else None
-    if not isinstance(lm, dict):
-        raise FormatError(f"{path}: field 'landmarks' must be an object of name → [x, y, z]")
-    return lm
+    return _read_landmarks(path)[0]
 
 
 def _check_sides(lm: dict) -> None:
@@ -57,7 +101,7 @@ def _check_sides(lm: dict) -> None:
 
 
 def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
-          contact: bool = True, untangle: bool = True) -> FaceRig:
+          contact: bool = True, untangle: bool = True, units=None) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
 
     Parameters
@@ -67,7 +111,9 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     landmarks : dict or path
         The landmarks (see DESIGN.md), or a landmarks JSON file.
     kappa, density
-        Parametrization settings.
+        Parametrization settings. ``kappa`` defaults to 100 × the mean edge
+        length in centimetres (whatever the mesh's units), so that the same
+        face in mm, cm or m gives the same rig, scaled.
     contact : bool
         End the graph with the lip-contact node (:mod:`deformers.contact`),
         which pushes lips a pose drives into each other back out. It costs
@@ -79,6 +125,11 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         skin for crossings every pose (8–10 ms on the ICT head; 20–50 ms
         where it relaxes a fold).
 
+    units : str or float, optional
+        The mesh's units (a name of :data:`UNITS` or metres per unit). By
+        default the landmarks file's ``units``, else centimetres. Kept in the
+        rig (``metadata["meters_per_unit"]``) for its exports.
+
     Returns
     -------
     FaceRig
@@ -86,7 +137,8 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     Raises
     ------
     RigError
-        A landmark is missing or off the mesh, or no lip seam joins them.
+        A landmark is missing or off the mesh, no lip seam joins them, or the
+        units are unknown or contradict the landmarks file's.
 
     Examples
     --------
@@ -95,7 +147,15 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     >>> rig.pose().shape == (rig.mesh.n_points, 3)
     True
     """
-    lm = read_landmarks(landmarks) if isinstance(landmarks, (str, Path)) else dict(landmarks)
+    file_mpu = None
+    if isinstance(landmarks, (str, Path)):
+        lm, file_mpu = _read_landmarks(landmarks)
+    else:
+        lm = dict(landmarks)
+    mpu = None if units is None else meters_per_unit(units)
+    if mpu is not None and file_mpu is not None and not np.isclose(mpu, file_mpu, rtol=1e-9):
+        raise RigError(f"the mesh's units ({mpu:g} m) contradict the landmarks file's ({file_mpu:g} m)")
+    mpu = mpu or file_mpu or REFERENCE_METERS_PER_UNIT
     missing = [k for k in LANDMARKS if k not in lm]
     if missing:
         raise RigError(f"landmarks missing: {', '.join(missing)}")
@@ -116,10 +176,14 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     net, frame = refit_template(opened, lm, seam)
     lv = landmark_vertices(opened, lm, names=LANDMARKS)
     meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),
-            "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist()}
+            "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist(), "meters_per_unit": mpu}
+    if kappa is None:
+        # κ weighs the curves against the Laplacian, which has no length
+        # scale: taken in the reference units, it is the same in any units.
+        kappa = 100.0 * opened.mean_edge_length() * mpu / REFERENCE_METERS_PER_UNIT
     return assemble(opened, net, frame, meta, kappa=kappa, density=density, contact=contact, untangle=untangle)
 
 
-__all__ = ["build", "load", "read_landmarks", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",
+__all__ = ["build", "load", "read_landmarks", "meters_per_unit", "UNITS", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",
            "find_lip_seam", "open_mouth", "refit_template", "mouth_frame", "LipSeam", "MouthFrame",
            "landmark_vertices", "SEAM_LANDMARKS", "assemble"]
