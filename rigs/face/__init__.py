@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,44 @@ def _check_sides(lm: dict) -> None:
                        "them; exchange mouth_corner_l and mouth_corner_r")
 
 
+def reverse_faces(mesh: PolyMesh) -> PolyMesh:
+    """The mesh with every face wound the other way (each keeps its first corner).
+
+    Example
+    -------
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+    >>> reverse_faces(m).face_indices.tolist()
+    [0, 3, 2, 1]
+    """
+    counts = mesh.face_counts
+    start = np.repeat(np.cumsum(counts) - counts, counts)
+    n = np.repeat(counts, counts)
+    pos = np.arange(len(mesh.face_indices)) - start
+    return PolyMesh(mesh.points, counts, mesh.face_indices[start + (n - pos) % n])
+
+
+def _orient(mesh: PolyMesh, lm: dict) -> PolyMesh:
+    """The mesh wound so that the skin around the mouth faces out of the face (with a warning
+    when it had to be reversed): the Profile Mover's frames follow the normals, so an
+    inside-out face would otherwise rig differently."""
+    frame = mouth_frame(lm)
+    comp = mesh.components[landmark_vertices(mesh, lm, names=("upper_lip_center",))["upper_lip_center"]]
+    A = mesh.face_vector_areas()
+    counts = mesh.face_counts
+    cen = np.add.reduceat(mesh.points[mesh.face_indices], mesh.face_offsets[:-1]) / counts[:, None]
+    q = frame.to_local(cen)
+    a = frame.half_width
+    near = ((mesh.face_components == comp) & (np.abs(q[:, 0]) < 2.5 * a) & (q[:, 1] < frame.nose)
+            & (q[:, 1] > -frame.chin) & (q[:, 2] > -0.5 * a))
+    outward = float((A[near] @ frame.z).sum())
+    if outward >= 0:
+        return mesh
+    warnings.warn("the mesh's faces are wound inward (the skin's normals point into the head); "
+                  "rigging it with every face reversed, so the rig and its exports are wound outward",
+                  stacklevel=3)
+    return reverse_faces(mesh)
+
+
 def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
           contact: bool = True, untangle: bool = True, units=None) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
@@ -169,6 +208,7 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         if p is None or p.shape != (3,) or not np.isfinite(p).all():
             raise RigError(f"landmark '{k}' must be three finite numbers [x, y, z], got {lm[k]!r}")
     _check_sides(lm)
+    mesh = _orient(mesh, lm)
     seam = find_lip_seam(mesh, lm)
     opened, removed = open_mouth(mesh, seam)
     frame = mouth_frame(lm)
