@@ -26,7 +26,11 @@ def export_pose(rig, path: Path, points: np.ndarray) -> None:
     from .io import write_mesh
     from .usd import write_animation
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
-        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization))
+        # The input stage's units and up axis, kept by build (older rigs: cm, Y up).
+        meta = rig.metadata
+        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization),
+                        meters_per_unit=float(meta.get("meters_per_unit") or 0.01),
+                        up_axis=meta.get("up_axis") or "Y")
     else:
         write_mesh(path, rig.mesh, points=points)
 
@@ -112,6 +116,15 @@ def check_targets(targets, inputs, force: bool = False) -> None:
 RIG_SUFFIX = ".rig.json"
 
 
+def _units_arg(text: str | None):
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def cmd_build(args) -> int:
     from rigs.face import build
 
@@ -120,9 +133,18 @@ def cmd_build(args) -> int:
     if not out.name.endswith(RIG_SUFFIX) or out.name == RIG_SUFFIX:
         raise FacerigError(f"{out}: a rig file name must end with {RIG_SUFFIX} (e.g. head{RIG_SUFFIX})")
     check_targets([out, Path(f"{out}.npz")], [args.mesh, args.landmarks], args.force)
-    mesh = read_mesh(args.mesh)
+    from .io import USD_EXTENSIONS
+    mesh = read_mesh(args.mesh, prim=args.prim)
+    units, up_axis = _units_arg(args.units), None
+    if Path(args.mesh).suffix.lower() in USD_EXTENSIONS:
+        from .usd import stage_info
+        info = stage_info(args.mesh)
+        up_axis = info["up_axis"]
+        if units is None:
+            units = info["meters_per_unit"]
     _progress(f"building the rig on {args.mesh} ({mesh.n_points} points, {mesh.n_faces} faces)")
-    rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle)
+    rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle,
+                units=units, up_axis=up_axis)
     rig.save(args.out)
     _progress(f"wrote {args.out}")
     return 0
@@ -204,6 +226,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--no-untangle", action="store_true",
                    help="leave out the untangle node (faster posing; skin may fold through itself)")
     b.add_argument("--force", action="store_true", help="replace a read-only rig file")
+    b.add_argument("--units", help="the mesh's units: mm, cm, dm, m, in, ft or metres per unit "
+                   "(default: the landmarks file's units, USD's metersPerUnit, else cm)")
+    b.add_argument("--prim", help="USD only: path of the mesh prim (needed when the stage has several)")
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")

@@ -118,7 +118,7 @@ def _extent(p: np.ndarray, pad: float = 0.0) -> Vt.Vec3fArray:
 
 
 def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curves,
-                 curve_width, fps, meters_per_unit, start_frame, name) -> None:
+                 curve_width, fps, meters_per_unit, start_frame, name, up_axis="Y") -> None:
     """The one USD writer behind :func:`write_mesh_usd` and :func:`write_animation`."""
     path = Path(path)
     _check_usd_path(path)
@@ -128,6 +128,8 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
             raise MeshError(f"metersPerUnit must be positive, got {meters_per_unit}")
         if not (np.isfinite(fps) and fps > 0):
             raise MeshError(f"fps must be positive, got {fps}")
+        if up_axis not in ("Y", "Z"):
+            raise MeshError(f"upAxis must be 'Y' or 'Z', got {up_axis!r}")
         frames = _frames_array(mesh, frames)
         maps = _primvar_arrays(mesh, primvars)
         if curves is not None:
@@ -137,7 +139,7 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
         raise type(e)(f"{path}: {e}") from None
 
     stage = Usd.Stage.CreateInMemory()
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis == "Y" else UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
     times = [Usd.TimeCode(start_frame + t) for t in range(len(frames))]
     if animated:
@@ -194,7 +196,7 @@ def _set_animated(points_attr, extent_attr, frames: np.ndarray, times, animated:
 
 def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
                    primvars: Mapping[str, np.ndarray] | None = None, *,
-                   meters_per_unit: float = 0.01, name: str = "face") -> None:
+                   meters_per_unit: float = 0.01, name: str = "face", up_axis: str = "Y") -> None:
     """Write one static mesh as USD, atomically.
 
     Parameters
@@ -211,6 +213,8 @@ def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
         Stage units; 0.01 means centimetres.
     name : str
         The default prim, ``/<name>``; the mesh is ``/<name>/Mesh``.
+    up_axis : {"Y", "Z"}
+        The stage's ``upAxis`` (keep the input's, see :func:`stage_info`).
 
     Raises
     ------
@@ -227,14 +231,14 @@ def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
         except MeshError as e:
             raise MeshError(f"{path}: {e}") from None
     _write_stage(path, mesh, [mesh.points], animated=False, primvars=primvars, curves=None, curve_width=None,
-                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name)
+                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name, up_axis=up_axis)
 
 
 def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
                     primvars: Mapping[str, np.ndarray] | None = None,
                     curves: Sequence[Sequence[np.ndarray]] | None = None,
                     fps: float = 24.0, meters_per_unit: float = 0.01, start_frame: int = 1,
-                    name: str = "face", curve_width: float | None = None) -> None:
+                    name: str = "face", curve_width: float | None = None, up_axis: str = "Y") -> None:
     """Write an animated mesh (and optionally the animated curvenet) as USD, atomically.
 
     Parameters
@@ -262,6 +266,8 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
         The default prim ``/<name>`` (Xform); the mesh is ``/<name>/Mesh``.
     curve_width : float, optional
         Constant curve width, default 0.2 % of the mesh's bounding-box diagonal.
+    up_axis : {"Y", "Z"}
+        The stage's ``upAxis`` (keep the input's, see :func:`stage_info`).
 
     Raises
     ------
@@ -276,7 +282,7 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
     """
     _write_stage(path, mesh, frames, animated=True, primvars=primvars, curves=curves,
                  curve_width=curve_width, fps=fps, meters_per_unit=meters_per_unit,
-                 start_frame=int(start_frame), name=name)
+                 start_frame=int(start_frame), name=name, up_axis=up_axis)
 
 
 # -- reading --------------------------------------------------------------
@@ -321,18 +327,22 @@ def read_mesh_usd(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     path : str or os.PathLike
         A ``.usda``, ``.usdc`` or ``.usd`` file.
     prim : str, optional
-        Path of the mesh prim; default the first mesh in stage order.
+        Path of the mesh prim; needed when the stage holds more than one
+        mesh (the error lists them).
 
     Returns
     -------
     PolyMesh
         Points at the default time, or at the first time sample when the
-        points have no default value (an animation).
+        points have no default value (an animation), in the stage's world
+        space: the transforms of the mesh and its parents are applied. The
+        stage's units and up axis are given by :func:`stage_info`.
 
     Raises
     ------
     MeshError
-        If the file cannot be opened, has no such mesh, or the mesh is malformed.
+        If the file cannot be opened, has no such mesh or several, or the
+        mesh is malformed.
 
     Example
     -------
@@ -341,9 +351,14 @@ def read_mesh_usd(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     path = Path(path)
     stage = _open_stage(path)
     if prim is None:
-        found = next((p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
-        if found is None:
+        meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+        if not meshes:
             raise MeshError(f"{path}: the stage has no UsdGeomMesh")
+        if len(meshes) > 1:
+            listed = ", ".join(str(p.GetPath()) for p in meshes[:10]) + (", ..." if len(meshes) > 10 else "")
+            raise MeshError(f"{path}: the stage has {len(meshes)} meshes ({listed}); choose one "
+                            "(prim=, or --prim on the command line)")
+        found = meshes[0]
     else:
         if not Sdf.Path.IsValidPathString(prim):
             raise MeshError(f"{path}: {prim!r} is not a valid prim path")
@@ -361,10 +376,45 @@ def read_mesh_usd(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     indices = geom.GetFaceVertexIndicesAttr().Get()
     if pts is None or counts is None or indices is None:
         raise MeshError(f"{where}: the mesh lacks points, faceVertexCounts or faceVertexIndices")
+    P = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    # What a DCC shows: the mesh's own and its parents' transforms applied.
+    M = np.array(UsdGeom.Xformable(found).ComputeLocalToWorldTransform(Usd.TimeCode.Default()), dtype=np.float64)
+    if not np.array_equal(M, np.eye(4)):
+        if not np.isfinite(M).all() or abs(np.linalg.det(M[:3, :3])) < 1e-300:
+            raise MeshError(f"{where}: the mesh's transform is singular or not finite")
+        P = P @ M[:3, :3] + M[3, :3]  # USD matrices act on row vectors
     try:
-        return PolyMesh(np.asarray(pts, dtype=np.float64).reshape(-1, 3), np.asarray(counts), np.asarray(indices))
+        return PolyMesh(P, np.asarray(counts), np.asarray(indices))
     except MeshError as e:
         raise MeshError(f"{where}: {e}") from None
+
+
+def stage_info(path: str | os.PathLike) -> dict:
+    """The stage metadata a rig keeps for its exports: units and up axis.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A USD file.
+
+    Returns
+    -------
+    dict
+        ``meters_per_unit`` (float, or None when the stage does not author
+        it: USD's fallback of centimetres is then only a guess) and
+        ``up_axis`` (``"Y"`` or ``"Z"``).
+
+    Example
+    -------
+    >>> stage_info("head.usda")  # doctest: +SKIP
+    {'meters_per_unit': 1.0, 'up_axis': 'Z'}
+    """
+    path = Path(path)
+    stage = _open_stage(path)
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage)) if stage.HasAuthoredMetadata("metersPerUnit") else None
+    if mpu is not None and not (np.isfinite(mpu) and mpu > 0):
+        raise MeshError(f"{path}: metersPerUnit must be positive, got {mpu}")
+    return {"meters_per_unit": mpu, "up_axis": str(UsdGeom.GetStageUpAxis(stage))}
 
 
 # -- compliance -----------------------------------------------------------

@@ -140,7 +140,7 @@ def _orient(mesh: PolyMesh, lm: dict) -> PolyMesh:
 
 
 def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float = 5.0,
-          contact: bool = True, untangle: bool = True, units=None) -> FaceRig:
+          contact: bool = True, untangle: bool = True, units=None, up_axis: str | None = None) -> FaceRig:
     """Build the mouth / lip / jaw rig on a face.
 
     Parameters
@@ -168,6 +168,10 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         The mesh's units (a name of :data:`UNITS` or metres per unit). By
         default the landmarks file's ``units``, else centimetres. Kept in the
         rig (``metadata["meters_per_unit"]``) for its exports.
+    up_axis : {"Y", "Z"}, optional
+        The up axis of the stage the mesh came from, kept
+        (``metadata["up_axis"]``, default ``"Y"``) so USD exports keep it. The
+        rig itself takes its axes from the landmarks.
 
     Returns
     -------
@@ -195,6 +199,8 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     if mpu is not None and file_mpu is not None and not np.isclose(mpu, file_mpu, rtol=1e-9):
         raise RigError(f"the mesh's units ({mpu:g} m) contradict the landmarks file's ({file_mpu:g} m)")
     mpu = mpu or file_mpu or REFERENCE_METERS_PER_UNIT
+    if up_axis not in (None, "Y", "Z"):
+        raise RigError(f"up_axis must be 'Y' or 'Z', got {up_axis!r}")
     missing = [k for k in LANDMARKS if k not in lm]
     if missing:
         raise RigError(f"landmarks missing: {', '.join(missing)}")
@@ -216,7 +222,8 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
     net, frame = refit_template(opened, lm, seam)
     lv = landmark_vertices(opened, lm, names=LANDMARKS)
     meta = {"landmark_vertices": lv, "removed_faces": removed.tolist(),
-            "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist(), "meters_per_unit": mpu}
+            "seam_upper": seam.upper.tolist(), "seam_lower": seam.lower.tolist(), "meters_per_unit": mpu,
+            "up_axis": up_axis or "Y"}
     if kappa is None:
         # κ weighs the curves against the Laplacian, which has no length
         # scale: taken in the reference units, it is the same in any units.
