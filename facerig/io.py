@@ -518,6 +518,9 @@ def _read_ply(path: Path) -> PolyMesh:
     more than 255 corners; the header's point and face counts and the corner
     total (from the file size, or the ASCII face lines) catch all of these.
     """
+    mesh = _read_ply_numpy(path)
+    if mesh is not None:
+        return mesh
     n_points, n_faces, n_corners = _ply_expected(path)
     ms = _load_pymeshlab(path)
     m = ms.current_mesh()
@@ -551,6 +554,185 @@ def _read_ply(path: Path) -> PolyMesh:
 _PLY_SIZES = {b"char": 1, b"uchar": 1, b"int8": 1, b"uint8": 1, b"short": 2, b"ushort": 2,
               b"int16": 2, b"uint16": 2, b"int": 4, b"uint": 4, b"int32": 4, b"uint32": 4,
               b"float": 4, b"float32": 4, b"double": 8, b"float64": 8}
+
+
+_PLY_TYPES = {b"char": "i1", b"uchar": "u1", b"int8": "i1", b"uint8": "u1", b"short": "i2", b"ushort": "u2",
+              b"int16": "i2", b"uint16": "u2", b"int": "i4", b"uint": "u4", b"int32": "i4", b"uint32": "u4",
+              b"float": "f4", b"float32": "f4", b"double": "f8", b"float64": "f8"}
+
+
+def _ply_layout(path: Path):
+    """The PLY header as (format, [(name, count, scalar props, list props)], header length), or None
+    when a line is not understood (the pymeshlab path then reports it)."""
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            return None
+        fmt, elements = None, []
+        for _ in range(10_000):
+            line = f.readline()
+            if not line:
+                return None
+            words = line.split()
+            if not words or words[0] in (b"comment", b"obj_info"):
+                continue
+            if words[0] == b"format" and len(words) >= 2:
+                fmt = words[1]
+            elif words[0] == b"element" and len(words) == 3 and words[2].isdigit():
+                elements.append((words[1], int(words[2]), [], []))
+            elif words[0] == b"property" and elements:
+                if words[1:2] == [b"list"] and len(words) == 5 and words[2] in _PLY_TYPES \
+                        and words[3] in _PLY_TYPES:
+                    elements[-1][3].append((words[4], _PLY_TYPES[words[2]], _PLY_TYPES[words[3]]))
+                elif len(words) == 3 and words[1] in _PLY_TYPES:
+                    elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
+                else:
+                    return None
+            elif words[0] == b"end_header":
+                return fmt, elements, f.tell()
+            else:
+                return None
+    return None
+
+
+def _read_ply_numpy(path: Path) -> PolyMesh | None:
+    """Read the common PLY layout in numpy, keeping every face as written.
+
+    The layout: a vertex element of scalar properties with x, y, z; a face
+    element whose one property is the list of corners; other elements of
+    scalars only. pymeshlab drops faces that repeat a corner (which facerig
+    writes for such input) and misreads polygons of more than 255 corners,
+    so this layout, which covers every PLY facerig writes, never goes
+    through it. Other layouts return None.
+    """
+    layout = _ply_layout(path)
+    if layout is None:
+        return None
+    fmt, elements, header_len = layout
+    names = [e[0] for e in elements]
+    if b"vertex" not in names or fmt not in (b"ascii", b"binary_little_endian", b"binary_big_endian"):
+        return None
+    vertex = elements[names.index(b"vertex")]
+    face = elements[names.index(b"face")] if b"face" in names else None
+    if {b"x", b"y", b"z"} - {p[0] for p in vertex[2]} or vertex[3]:
+        return None
+    if face is not None and (face[2] or len(face[3]) != 1):
+        return None
+    if any(e[3] for e in elements if e is not face):
+        return None
+    data = path.read_bytes()
+    if fmt == b"ascii":
+        points, counts, indices = _ply_ascii(path, data[header_len:], elements, vertex, face)
+    else:
+        points, counts, indices = _ply_binary(path, data, header_len, elements, vertex, face,
+                                              "<" if fmt == b"binary_little_endian" else ">")
+    try:
+        return PolyMesh(points, counts, indices)
+    except MeshError as e:
+        raise MeshError(f"{path}: {e}") from None
+
+
+def _ply_binary(path, data, offset, elements, vertex, face, endian):
+    points = counts = indices = None
+    for el in elements:
+        name, n, scalars, lists = el
+        if el is face:
+            _, cdt, idt = lists[0]
+            counts, indices, offset = _ply_binary_faces(path, data, offset, n, np.dtype(endian + cdt),
+                                                        np.dtype(endian + idt))
+            continue
+        dt = np.dtype([(p.decode(errors="replace") + f"_{k}", endian + t) for k, (p, t) in enumerate(scalars)])
+        if offset + n * dt.itemsize > len(data):
+            raise MeshError(f"{path}: truncated: the header declares {n} {name.decode(errors='replace')} "
+                            "records, the file ends before them")
+        rec = np.frombuffer(data, dt, n, offset)
+        offset += n * dt.itemsize
+        if el is vertex:
+            cols = [f"{p.decode()}_{k}" for k, (p, _) in enumerate(scalars) if p in (b"x", b"y", b"z")]
+            order = {c.split("_")[0]: c for c in cols}
+            points = np.stack([rec[order[a]].astype(np.float64) for a in "xyz"], axis=1)
+    if offset != len(data):
+        raise MeshError(f"{path}: the file size does not match its PLY header (truncated or extra bytes?)")
+    if counts is None:
+        counts, indices = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return points, counts, indices
+
+
+def _ply_binary_faces(path, data, offset, n_faces, cdt, idt):
+    """Count-prefixed corner lists, decoded a run of equal counts at a time."""
+    counts = np.empty(n_faces, np.int64)
+    parts = []
+    f = 0
+    while f < n_faces:
+        if offset + cdt.itemsize > len(data):
+            raise MeshError(f"{path}: truncated: the file ends at face {f} of {n_faces}")
+        c = int(np.frombuffer(data, cdt, 1, offset)[0])
+        if c < 3:
+            raise MeshError(f"{path}: face {f} has {c} corners (at least 3 needed)")
+        rec = cdt.itemsize + c * idt.itemsize
+        most = min(n_faces - f, (len(data) - offset) // rec)
+        if most < 1:
+            raise MeshError(f"{path}: truncated: the file ends at face {f} of {n_faces}")
+        run, probe = 0, 64
+        while run < most:
+            k = min(probe, most - run)
+            block = np.frombuffer(data, np.uint8, k * rec, offset + run * rec).reshape(k, rec)
+            other = np.flatnonzero(block[:, :cdt.itemsize].copy().view(cdt).ravel() != c)
+            if len(other):
+                run += int(other[0])
+                break
+            run, probe = run + k, probe * 2
+        block = np.frombuffer(data, np.uint8, run * rec, offset).reshape(run, rec)
+        parts.append(block[:, cdt.itemsize:].copy().view(idt).reshape(run, c).astype(np.int64).ravel())
+        counts[f:f + run] = c
+        f += run
+        offset += run * rec
+    indices = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    return counts, indices, offset
+
+
+def _ply_ascii(path, body, elements, vertex, face):
+    lines = body.split(b"\n")
+    start = 0
+    points = counts = indices = None
+    for el in elements:
+        name, n, scalars, lists = el
+        rows = lines[start:start + n]
+        if len(rows) < n or (n and not rows[-1].strip()):
+            raise MeshError(f"{path}: truncated: fewer {name.decode(errors='replace')} lines than the "
+                            f"header's {n}")
+        line0 = start
+        start += n
+        if el is vertex:
+            vals = _numbers(b"\n".join(rows), np.float64)
+            if vals is None or vals.size != n * len(scalars):
+                raise MeshError(f"{path}: unreadable vertex lines (expected {len(scalars)} numbers on each "
+                                f"of {n} lines)")
+            vals = vals.reshape(n, len(scalars))
+            names = [p for p, _ in scalars]
+            points = vals[:, [names.index(a) for a in (b"x", b"y", b"z")]]
+        elif el is face:
+            blob = b"\n".join(rows)
+            width = np.bincount(_token_lines(blob)[1], minlength=n)[:n] if n else np.zeros(0, np.int64)
+            vals = _numbers(blob, np.float64)
+            if vals is None or vals.size != width.sum():
+                raise MeshError(f"{path}: unreadable face lines")
+            first = np.cumsum(width) - width
+            counts = vals[first]
+            bad = (counts != width - 1) | (counts < 3)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise MeshError(f"{path}, face {k} (line {line0 + k + 1} after the header): a face needs "
+                                "a corner count of at least 3, then that many point indices")
+            keep = np.ones(vals.size, bool)
+            keep[first] = False
+            raw = vals[keep]
+            indices = raw.astype(np.int64)
+            if (raw != indices).any():
+                raise MeshError(f"{path}: a face index is not an integer")
+            counts = counts.astype(np.int64)
+    if counts is None:
+        counts, indices = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return points, counts, indices
 
 
 def _ply_expected(path: Path) -> tuple[int, int, int | None]:

@@ -63,7 +63,7 @@ def test_ply_face_naming_missing_point(tmp_path):
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
         "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
         "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n")
-    with pytest.raises(MeshError, match=r"f\.ply: .*(vertex index|missing point)"):
+    with pytest.raises(MeshError, match=r"f\.ply: face 0 refers to point 7, but the mesh has 3 points"):
         read_mesh(tmp_path / "f.ply")
 
 

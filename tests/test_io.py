@@ -215,17 +215,17 @@ def test_write_unknown_extension(tmp_path, mixed):
 
 
 def test_large_ngon_in_ply(tmp_path):
-    # More than 255 corners needs an int list count. The file is valid PLY,
-    # but pymeshlab misreads it (it keeps the count modulo 256): read_mesh
-    # must say so rather than return a wrong polygon.
+    # More than 255 corners needs an int list count. The file is valid PLY;
+    # pymeshlab misreads it (it keeps the count modulo 256), facerig's own
+    # reader does not.
     n = 300
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     m = PolyMesh(np.c_[np.cos(t), np.sin(t), np.zeros(n)], [n], np.arange(n))
     path = tmp_path / "big.ply"
     io.write_mesh(path, m)
     assert b"property list int int vertex_indices" in path.read_bytes()[:400]
-    with pytest.raises(MeshError, match="the faces have 300 corners, so 298 triangles, but pymeshlab made 42"):
-        io.read_mesh(path)
+    back = io.read_mesh(path)
+    assert back.face_counts.tolist() == [n] and back.face_indices.tolist() == list(range(n))
 
 
 def test_ascii_ply_with_polygons(tmp_path):
@@ -234,11 +234,12 @@ def test_ascii_ply_with_polygons(tmp_path):
             "property list uchar int vertex_indices\nend_header\n"
             "0 0 0\n1 0 0\n2 0 0\n2 1 0\n1 1 0\n0 1 0\n4 0 1 4 5\n5 1 2 3 4 1\n")
     # The second face repeats a corner: pymeshlab drops a triangle of it (and
-    # its polygonal_face_list() would churn for a minute, then fail).
+    # its polygonal_face_list() would churn for a minute, then fail); it is
+    # kept as written.
     p = tmp_path / "m.ply"
     p.write_text(text)
-    with pytest.raises(MeshError, match="so 5 triangles, but pymeshlab made 4"):
-        io.read_mesh(p)
+    m = io.read_mesh(p)
+    assert m.face_counts.tolist() == [4, 5] and m.face_indices.tolist() == [0, 1, 4, 5, 1, 2, 3, 4, 1]
     p.write_text(text.replace("5 1 2 3 4 1", "4 1 2 3 4"))
     m = io.read_mesh(p)
     assert m.face_counts.tolist() == [4, 4]
@@ -395,11 +396,11 @@ def test_ply_not_ply(tmp_path):
 
 
 def test_ply_nan_point_is_not_dropped_silently(tmp_path):
-    # pymeshlab drops points with a NaN coordinate; the header count catches it.
+    # pymeshlab drops points with a NaN coordinate; facerig names it.
     text = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
             "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
             "0 0 0\nnan 0 0\n1 1 0\n3 0 1 2\n")
-    with pytest.raises(MeshError, match="declares 3 points"):
+    with pytest.raises(MeshError, match=r"m\.ply: point 1 has a non-finite coordinate"):
         io.read_mesh(write(tmp_path, "m.ply", text))
 
 
@@ -462,8 +463,7 @@ def test_asset_round_trip(tmp_path, ext):
     np.testing.assert_allclose(back.points, m.points, rtol=1e-6, atol=1e-5)
     assert np.array_equal(back.face_counts, m.face_counts)
     assert back.n_components == m.n_components
-    if ext != ".ply":
-        assert np.array_equal(back.face_indices, m.face_indices)
+    assert np.array_equal(back.face_indices, m.face_indices)
 
 
 def test_obj_indented_lines_and_bom_are_read(tmp_path):
@@ -483,3 +483,50 @@ def test_obj_indented_bad_line_is_named(tmp_path):
     (tmp_path / "c.obj").write_bytes(b"\xef\xbb\xbfv 0 0 zz\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(MeshError, match=r"c\.obj, line 1: unreadable coordinates in 'v 0 0 zz'"):
         io.read_mesh(tmp_path / "c.obj")
+
+
+def test_ply_faces_facerig_writes_read_back_as_written(tmp_path):
+    # A face repeating a corner, a collinear face, a quad and a 300-gon: facerig writes
+    # them all, and reads every one back unchanged (pymeshlab dropped the first two).
+    n = 300
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = np.c_[3 + np.cos(t), np.sin(t), np.zeros(n)]
+    pts = np.vstack([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], ring])
+    counts = [4, 3, 4, n]
+    idx = [0, 1, 2, 2, 0, 1, 4, 0, 1, 2, 3] + list(range(5, 5 + n))
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = PolyMesh(pts, counts, idx)
+    io.write_mesh(tmp_path / "d.ply", m)
+    back = io.read_mesh(tmp_path / "d.ply")
+    assert back.face_counts.tolist() == counts and back.face_indices.tolist() == idx
+    assert np.array_equal(back.points, m.points)
+
+
+def test_ply_big_endian_and_extra_properties(tmp_path):
+    head = ("ply\nformat binary_big_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+            "property float z\nproperty uchar red\nelement face 2\nproperty list uchar uint vertex_indices\n"
+            "element extra 1\nproperty short w\nend_header\n").encode()
+    v = np.array([(0, 0, 0, 9), (1, 0, 0, 9), (1, 1, 0, 9), (0, 1, 0, 9)],
+                 dtype=[("x", ">f4"), ("y", ">f4"), ("z", ">f4"), ("r", "u1")]).tobytes()
+    f = bytes([3]) + np.array([0, 1, 2], ">u4").tobytes() + bytes([3]) + np.array([0, 2, 3], ">u4").tobytes()
+    (tmp_path / "b.ply").write_bytes(head + v + f + np.array([7], ">i2").tobytes())
+    m = io.read_mesh(tmp_path / "b.ply")
+    assert m.points.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    assert m.face_indices.tolist() == [0, 1, 2, 0, 2, 3]
+    (tmp_path / "t.ply").write_bytes(head + v + f)
+    with pytest.raises(MeshError, match=r"t\.ply: truncated"):
+        io.read_mesh(tmp_path / "t.ply")
+
+
+def test_ply_reader_agrees_with_pymeshlab_on_an_asset(tmp_path):
+    src = io.read_mesh(asset("ict_facekit", "generic_neutral_mesh.obj"))
+    io.write_mesh(tmp_path / "ict.ply", src)
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(tmp_path / "ict.ply"))
+    ref = ms.current_mesh()
+    m = io.read_mesh(tmp_path / "ict.ply")
+    assert m.n_points == ref.vertex_number()
+    np.testing.assert_array_equal(m.points, ref.vertex_matrix())
+    assert sorted(map(len, ref.polygonal_face_list())) == sorted(m.face_counts.tolist())
