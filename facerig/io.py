@@ -1,7 +1,8 @@
 """Reading and writing meshes, and writing files atomically.
 
-Reading: PLY through pymeshlab, checked against the file's own point, face
-and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
+Reading: PLY by numpy for the common layout (every PLY facerig writes),
+keeping faces as written, else through pymeshlab, checked against the
+file's own point, face and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
 file's corner order; the tests hold it to pymeshlab's reading of real
 assets); OFF by numpy alone, since pymeshlab's OFF loader scrambles polygons
 of five or more corners; USD (``.usda``, ``.usdc``, ``.usd``) through ``pxr``
@@ -11,6 +12,10 @@ silently: unused and coincident points are kept, in the file's order.
 Writing: OBJ, PLY and OFF are written here with numpy, so polygons are kept
 as they are (pymeshlab's ``Mesh`` constructor only takes triangles); USD goes
 through :mod:`facerig.usd`.
+
+Only regular files of bounded size are read (:func:`check_regular_file`;
+a device such as ``/dev/zero`` or a FIFO is refused), and ``.npz``
+sidecars are read one checked array at a time (:class:`NpzArrays`).
 
 Every file facerig writes goes through :func:`atomic_write` or
 :func:`atomic_path`: the data lands in a temporary file next to the target
