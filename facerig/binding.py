@@ -8,6 +8,14 @@ Mesh components that no sample reaches would make the matrix singular. Their
 rows and columns are replaced by the identity, so they take whatever *fill*
 value the caller gives (0 for weights, the rest position for deformation):
 held explicitly, never regularised into an invented answer.
+
+A binding follows its net: after a structural edit (a point added, inserted,
+moved or removed, a curve added), the next use re-rasterizes, re-projects and
+refactorizes numerically, reusing what the net does not change: the
+Laplacian and its face blocks, the AABB trees, and the symbolic analysis of
+``L + κBᵀB`` (its pattern is L's, whatever the net: a sample's row of B
+couples corners of one face, which L already couples; held rows keep their
+entries as explicit zeros).
 """
 
 from __future__ import annotations
@@ -20,10 +28,10 @@ import scipy.sparse as sp
 from .closest import SurfaceLocator, SurfacePoints
 from .curvenet import Curvenet
 from .errors import CurvenetError
-from .laplacian import assemble_laplacian, face_blocks
+from .laplacian import assemble_laplacian, face_blocks, laplacian_pattern
 from .mesh import PolyMesh
 from .raster import Raster, rasterize
-from .solver import SparseCholesky
+from .solver import SparseCholesky, SymbolicCholesky, pardiso_available
 
 
 class Binding:
@@ -39,6 +47,8 @@ class Binding:
         Stiffness of the sample constraints; ``100 × mean edge length`` by default.
     density : float
         Rasterization density (samples per mean edge length).
+    ordering : {"metis", "amd"}
+        Fill-reducing ordering of the symbolic analysis.
 
     Attributes
     ----------
@@ -56,8 +66,14 @@ class Binding:
         Mesh components that no sample reaches.
     held : (N,) bool
         Points of unreached components (they take the fill value).
-    factor : SparseCholesky
-        The one factorization of ``L + κBᵀB`` (identity on held points).
+    factor : PardisoFactor or SparseCholesky
+        The numeric factorization of ``L + κBᵀB`` (identity on held points).
+    symbolic : SymbolicCholesky or None
+        The one symbolic analysis of the pattern (None where MKL's PARDISO
+        is unavailable: cholespy then analyses on every factorization).
+    revision : int
+        Bumped each time the binding follows a structural edit of its net;
+        objects built from an earlier revision (a Profile Mover) are stale.
 
     Examples
     --------
@@ -71,36 +87,133 @@ class Binding:
     """
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
-                 density: float = 5.0):
+                 density: float = 5.0, ordering: str = "metis"):
         if curvenet.mesh is not mesh and curvenet.mesh.n_points != mesh.n_points:
             raise CurvenetError("the curvenet belongs to a mesh with a different number of points")
         self.mesh = mesh
         self.curvenet = curvenet
         _warn_defects(mesh)
-        self.structure_version = curvenet.structure_version
         self.density = float(density)
         self.kappa = float(100.0 * mesh.mean_edge_length() if kappa is None else kappa)
         if not (np.isfinite(self.kappa) and self.kappa > 0):
             raise CurvenetError(f"kappa must be a positive number, got {kappa!r}")
-        self.raster: Raster = rasterize(curvenet, density)
-        hit = self._project(mesh, curvenet)
-        self.surface = hit
-        self.B = hit.matrix(mesh.n_points)
+        if not curvenet.curves:
+            raise CurvenetError("the curvenet has no curves to rasterize")
+        n = mesh.n_points
+        # Once per mesh: the Laplacian, its pattern, and that pattern's symbolic analysis.
         self.face_blocks = face_blocks(mesh)
-        self.L = assemble_laplacian(self.face_blocks, mesh.n_points)
+        pattern = laplacian_pattern(self.face_blocks, n)
+        self.L = assemble_laplacian(self.face_blocks, n, pattern)
+        U = sp.triu(self.L, format="csr")
+        U.sort_indices()
+        self._upper_rows = np.repeat(np.arange(n), np.diff(U.indptr))
+        self._upper_cols = U.indices.astype(np.int64)
+        self._L_upper = U.data
+        self._upper = U
+        self.symbolic = (SymbolicCholesky(self._structure(U), ordering)
+                         if pardiso_available() else None)
+        self._locators: dict[tuple, SurfaceLocator] = {}
+        self.revision = 0
+        self._bind()
+
+    @staticmethod
+    def _structure(U: sp.csr_matrix) -> sp.csr_matrix:
+        # The pattern as stored entries, explicit zeros included (a value of 0 keeps its place).
+        return sp.csr_matrix((np.ones(U.nnz), U.indices, U.indptr), shape=U.shape)
+
+    def _bind(self) -> None:
+        """Everything that depends on the net's points and curves: S, B, held, the factor."""
+        mesh, net = self.mesh, self.curvenet
+        self.structure_version = net.structure_version
+        raster = rasterize(net, self.density)
+        hit = self._project(mesh, net, raster)
         comps = mesh.components
         reached = np.zeros(mesh.n_components, dtype=bool)
         reached[comps[hit.vertices.ravel()]] = True
-        self.unreached = np.flatnonzero(~reached).tolist()
-        self.held = ~reached[comps]
-        A = (self.L + self.kappa * (self.B.T @ self.B)).tocsr()
-        if self.held.any():
-            keep = sp.diags((~self.held).astype(float))
-            A = (keep @ A @ keep + sp.diags(self.held.astype(float))).tocsr()
-        self.A = A
-        self.factor = SparseCholesky(A)
+        held = ~reached[comps]
+        self._raster, self._surface, self._B = raster, hit, hit.matrix(mesh.n_points)
+        self._unreached = np.flatnonzero(~reached).tolist()
+        self._held = held
+        values = self._system_values(hit, held)
+        self._values = values
+        self._A = None
+        if self.symbolic is not None:
+            self._factor = self.symbolic.factorize(values)
+        else:
+            self._factor = SparseCholesky(self._full(values))
 
-    def _project(self, mesh: PolyMesh, curvenet: Curvenet) -> SurfacePoints:
+    def _system_values(self, hit: SurfacePoints, held: np.ndarray) -> np.ndarray:
+        """The upper triangle of ``L + κBᵀB`` (identity on held points), on L's pattern."""
+        v, w = hit.vertices, hit.weights
+        a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        rows, cols = v[:, a.ravel()].ravel(), v[:, b.ravel()].ravel()
+        ww = (w[:, a.ravel()] * w[:, b.ravel()]).ravel()
+        keep = rows <= cols
+        if self.symbolic is not None:
+            slots = self.symbolic.slots(rows[keep], cols[keep])
+        else:
+            slots = _slots(self._upper, rows[keep], cols[keep])
+        values = self._L_upper + self.kappa * np.bincount(slots, weights=ww[keep],
+                                                          minlength=len(self._L_upper))
+        if held.any():
+            r, c = self._upper_rows, self._upper_cols
+            values[held[r] | held[c]] = 0.0
+            values[held[r] & (r == c)] = 1.0
+        return values
+
+    def _full(self, values: np.ndarray) -> sp.csr_matrix:
+        U = sp.csr_matrix((values, self._upper.indices, self._upper.indptr), shape=self._upper.shape)
+        return (U + sp.triu(U, k=1, format="csr").T).tocsr()
+
+    def _sync(self) -> None:
+        if self.curvenet.structure_version != self.structure_version:
+            if not self.curvenet.curves:
+                raise CurvenetError("the curvenet has no curves left to bind")
+            self._bind()
+            self.revision += 1
+
+    def update(self) -> "Binding":
+        """Follow the net's structural edits now (they are otherwise followed on next use).
+
+        Returns
+        -------
+        Binding
+            ``self``, rebound if the net's points or curves changed.
+
+        Examples
+        --------
+        >>> from facerig.mesh import PolyMesh
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> net = Curvenet(m); _ = net.add_curve(net.add_points(vertices=[0, 2]))
+        >>> b = Binding(m, net); _ = net.add_curve(net.add_points(vertices=[1, 3]))
+        >>> b.update().revision, b.raster.slices[1].start > 0
+        (1, True)
+        """
+        self._sync()
+        return self
+
+    raster = property(lambda self: (self._sync(), self._raster)[1],
+                      doc="Samples and the stencil S (:class:`facerig.raster.Raster`).")
+    surface = property(lambda self: (self._sync(), self._surface)[1],
+                       doc="The samples' closest surface points (:class:`SurfacePoints`).")
+    B = property(lambda self: (self._sync(), self._B)[1],
+                 doc="(M, N) barycentrics of each sample's closest surface point.")
+    unreached = property(lambda self: (self._sync(), self._unreached)[1],
+                         doc="Mesh components that no sample reaches.")
+    held = property(lambda self: (self._sync(), self._held)[1],
+                    doc="(N,) bool: points of unreached components.")
+    factor = property(lambda self: (self._sync(), self._factor)[1],
+                      doc="The numeric factorization of the system.")
+
+    @property
+    def A(self) -> sp.csr_matrix:
+        """The system matrix ``L + κBᵀB`` (identity on held points), both triangles."""
+        self._sync()
+        if self._A is None:
+            self._A = self._full(self._values)
+        return self._A
+
+    def _project(self, mesh: PolyMesh, curvenet: Curvenet, raster: Raster) -> SurfacePoints:
         """Closest points of the samples, each on the parts its curve is rooted on.
 
         A curve on the skin must not bind to teeth or an eyeball that happen
@@ -108,17 +221,21 @@ class Binding:
         """
         comps = mesh.components
         _, vids, _ = curvenet.bindings()
-        samples = self.raster.samples
+        samples = raster.samples
         groups: dict[tuple, list[int]] = {}
         for k, c in enumerate(curvenet.curves):
             groups.setdefault(tuple(np.unique(comps[vids[c.points, 0]]).tolist()), []).append(k)
         face_comp = mesh.face_components
         parts = []
         for key, curves in groups.items():
-            rows = np.flatnonzero(np.isin(self.raster.curve, curves))
-            # The net already holds a tree over one part of its own mesh: reuse it.
-            loc = (curvenet.component_locator(key[0]) if len(key) == 1 and curvenet.mesh is mesh
-                   else SurfaceLocator(mesh, np.isin(face_comp, key)))
+            rows = np.flatnonzero(np.isin(raster.curve, curves))
+            if len(key) == 1 and curvenet.mesh is mesh:
+                # The net already holds a tree over one part of its own mesh: reuse it.
+                loc = curvenet.component_locator(key[0])
+            else:
+                if key not in self._locators:
+                    self._locators[key] = SurfaceLocator(mesh, np.isin(face_comp, key))
+                loc = self._locators[key]
             parts.append((rows, loc.project(samples[rows])))
         order = np.concatenate([r for r, _ in parts])
         inv = np.empty_like(order)
@@ -133,8 +250,8 @@ class Binding:
         return self.raster.S
 
     def matches(self, curvenet: Curvenet) -> bool:
-        """Whether this binding was built for ``curvenet`` as its points and curves are now."""
-        return curvenet is self.curvenet and curvenet.structure_version == self.structure_version
+        """Whether this binding is of ``curvenet`` (it follows that net's edits)."""
+        return curvenet is self.curvenet
 
     def solve(self, sample_values: np.ndarray, fill=0.0) -> np.ndarray:
         """Spread values given at the samples over the mesh.
@@ -166,6 +283,19 @@ class Binding:
             f = np.asarray(fill, dtype=np.float64)
             rhs[self.held] = f[self.held] if f.ndim and f.shape[0] == self.mesh.n_points else f
         return self.factor.solve(rhs)
+
+
+def _slots(U: sp.csr_matrix, rows, cols) -> np.ndarray:
+    """Positions in ``U.data`` (sorted CSR, upper triangle) of entries (rows ≤ cols)."""
+    n = U.shape[0]
+    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(U.indptr)) * n + U.indices
+    key = np.asarray(rows, dtype=np.int64) * n + cols
+    s = np.searchsorted(keys, key)
+    bad = (s >= len(keys)) | (keys[np.minimum(s, len(keys) - 1)] != key)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise CurvenetError(f"entry ({int(rows[k])}, {int(cols[k])}) of BᵀB lies outside L's pattern")
+    return s
 
 
 def _warn_defects(mesh: PolyMesh) -> None:

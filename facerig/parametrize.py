@@ -71,7 +71,8 @@ def parametrize(mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
         Which maps to solve (all by default).
     binding : Binding, optional
         A binding from an earlier call on the same net; reused as is (no
-        refactorization) when the net's points and curves have not changed.
+        refactorization) after weight edits, and after structural edits
+        (points, curves) with a numeric refactorization only.
 
     Returns
     -------
@@ -90,9 +91,7 @@ def parametrize(mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
     if binding is None:
         binding = Binding(mesh, curvenet, kappa=kappa, density=density)
     elif not binding.matches(curvenet):
-        raise CurvenetError(
-            "the binding was built for another curvenet, or the net's points or curves "
-            "changed since; build a new binding")
+        raise CurvenetError("the binding was built for another curvenet; build a new binding")
     names = curvenet.map_names if maps is None else list(maps)
     W = curvenet.weight_matrix(names)
     Sw = binding.S @ W

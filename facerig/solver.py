@@ -1,12 +1,30 @@
-"""Sparse Cholesky factorization, done once and reused.
+"""Sparse Cholesky factorizations, the symbolic analysis done once per sparsity pattern.
 
 The parametrization and the Profile Mover solve ``(L + κBᵀB) X = R`` for many
-right-hand sides with one matrix. ``cholespy`` bundles CHOLMOD in a pip wheel
-and gives the fastest repeated solves available from PyPI alone, so it is the
-one solver used here.
+right-hand sides with one matrix. Its sparsity pattern is the mesh's (every
+pair of corners of a polygon, and the diagonal) whatever the curvenet is, so a
+structural edit of the net changes only the matrix's values: the
+fill-reducing ordering and the elimination tree (the *symbolic analysis*) are
+computed once, and an edit redoes only the numeric factorization.
+
+Two back ends:
+
+- :class:`SymbolicCholesky` runs Intel MKL's PARDISO (shipped as pip wheels,
+  ``mkl`` via ``pypardiso``), whose phases separate analysis (11), numeric
+  factorization (22) and solve (33). It is used wherever MKL loads.
+- :class:`SparseCholesky` runs CHOLMOD through ``cholespy``, which analyses
+  and factorizes in one call; it is the fallback on machines without MKL
+  (it then redoes the analysis on every edit).
+
+Every numeric factorization, by either back end, is counted in
+``SparseCholesky.factorizations``; the analyses of one pattern are counted on
+its :class:`SymbolicCholesky` (``analyses``).
 """
 
 from __future__ import annotations
+
+import ctypes
+import os
 
 import numpy as np
 import scipy.sparse as sp
@@ -14,9 +32,12 @@ from cholespy import CholeskySolverD, MatrixType
 
 from .errors import FacerigError
 
+#: PARDISO's fill-reducing orderings (iparm[1]): minimum degree, METIS nested dissection.
+ORDERINGS = {"amd": 0, "metis": 2}
+
 
 class SparseCholesky:
-    """A sparse symmetric positive-definite matrix, factorized once.
+    """A sparse symmetric positive-definite matrix, factorized once (CHOLMOD via cholespy).
 
     Parameters
     ----------
@@ -26,8 +47,9 @@ class SparseCholesky:
     Attributes
     ----------
     factorizations : int
-        Class-wide count of factorizations performed, so callers and tests
-        can check that an edit did not refactorize.
+        Class-wide count of numeric factorizations performed (by this class
+        and by :class:`SymbolicCholesky`), so callers and tests can check
+        that an edit did not refactorize.
 
     Examples
     --------
@@ -63,11 +85,237 @@ class SparseCholesky:
         -------
         ndarray of the shape of ``rhs``
         """
-        b = np.ascontiguousarray(rhs, dtype=np.float64)
-        if b.shape[0] != self.n or b.ndim not in (1, 2):
-            raise FacerigError(f"right-hand side must have {self.n} rows, got shape {b.shape}")
+        b = _check_rhs(rhs, self.n)
         if b.ndim == 2 and b.shape[1] == 0:
             return b.copy()
         x = np.empty_like(b)
         self._solver.solve(b, x)
         return x
+
+
+def _check_rhs(rhs, n: int) -> np.ndarray:
+    b = np.ascontiguousarray(rhs, dtype=np.float64)
+    if b.shape[0] != n or b.ndim not in (1, 2):
+        raise FacerigError(f"right-hand side must have {n} rows, got shape {b.shape}")
+    return b
+
+
+# -- PARDISO ------------------------------------------------------------------
+
+_MKL = None
+
+
+def _mkl():
+    """MKL's runtime library, located by pypardiso's search (None if it does not load)."""
+    global _MKL
+    if _MKL is None:
+        try:
+            from pypardiso.pardiso_wrapper import PyPardisoSolver
+            lib = PyPardisoSolver().libmkl
+            P, i32 = ctypes.POINTER, ctypes.c_int32
+            lib.pardiso.argtypes = [P(ctypes.c_int64), P(i32), P(i32), P(i32), P(i32), P(i32),
+                                    ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
+                                    ctypes.c_void_p, ctypes.c_void_p, P(i32)]
+            lib.pardiso.restype = None
+            _MKL = lib
+        except Exception:  # no MKL wheel for this platform: the cholespy fallback is used
+            _MKL = False
+    return _MKL or None
+
+
+def pardiso_available() -> bool:
+    """Whether MKL's PARDISO loads here (else :func:`symbolic` falls back to cholespy)."""
+    return _mkl() is not None and os.environ.get("FACERIG_SOLVER", "") != "cholespy"
+
+
+class SymbolicCholesky:
+    """The symbolic analysis of one sparsity pattern, and numeric factorizations on it.
+
+    Parameters
+    ----------
+    pattern : scipy.sparse matrix
+        Symmetric N×N; its stored entries (explicit zeros included) are the
+        pattern. Every diagonal entry must be stored.
+    ordering : {"metis", "amd"}
+        Fill-reducing ordering (METIS nested dissection or minimum degree).
+
+    Attributes
+    ----------
+    n : int
+    upper : (N, N) csr_matrix
+        The upper triangle of the pattern; :meth:`factorize` takes values in
+        its ``data`` order (see :meth:`slots`).
+    analyses : int
+        How many times the symbolic analysis ran (1, at construction).
+    factorizations : int
+        Numeric factorizations on this pattern.
+    fill : int
+        Nonzeros of the Cholesky factor.
+
+    Examples
+    --------
+    >>> A = sp.csr_matrix([[4.0, 1.0], [1.0, 3.0]])
+    >>> s = SymbolicCholesky(A)
+    >>> f = s.factorize(s.values(A))
+    >>> (A @ f.solve(np.array([1.0, 2.0]))).round(12).tolist()
+    [1.0, 2.0]
+    >>> s.analyses, s.factorizations
+    (1, 1)
+    """
+
+    def __init__(self, pattern: sp.spmatrix, ordering: str = "metis"):
+        lib = _mkl()
+        if lib is None:
+            raise FacerigError("MKL's PARDISO is not available here (install pypardiso)")
+        if ordering not in ORDERINGS:
+            raise FacerigError(f"ordering must be one of {sorted(ORDERINGS)}, got {ordering!r}")
+        P = sp.csr_matrix(pattern)
+        n = P.shape[0]
+        if P.shape != (n, n):
+            raise FacerigError(f"matrix must be square, got {P.shape}")
+        U = sp.triu(P, format="csr")
+        U.sum_duplicates()
+        U.sort_indices()
+        rows = np.repeat(np.arange(n), np.diff(U.indptr))
+        diag = np.zeros(n, dtype=bool)
+        diag[rows[U.indices == rows]] = True
+        if not diag.all():
+            raise FacerigError(f"the pattern lacks diagonal entry {int(np.flatnonzero(~diag)[0])}")
+        self.n = n
+        self.upper = U
+        self._keys = rows.astype(np.int64) * n + U.indices
+        self._ia = U.indptr.astype(np.int32)
+        self._ja = U.indices.astype(np.int32)
+        self._a = np.ones(U.nnz)
+        self._lib = lib
+        self._pt = np.zeros(64, dtype=np.int64)
+        self._iparm = np.zeros(64, dtype=np.int32)
+        ip = self._iparm
+        ip[0] = 1                    # iparm given (not PARDISO's defaults)
+        ip[1] = ORDERINGS[ordering]
+        ip[9] = 13                   # pivot perturbation 1e-13 (unused by SPD factorizations)
+        ip[17] = -1                  # report the factor's nonzeros
+        ip[34] = 1                   # zero-based indices
+        self._perm = np.zeros(n, dtype=np.int32)
+        self.ordering = ordering
+        self.analyses = 0
+        self.factorizations = 0
+        self._current = None
+        self._call(11)
+        self.analyses += 1
+        self.fill = int(ip[17])
+
+    def slots(self, rows, cols) -> np.ndarray:
+        """Positions in ``upper.data`` of entries (rows, cols), either triangle.
+
+        Raises
+        ------
+        FacerigError
+            If an entry lies outside the pattern (naming it).
+        """
+        r, c = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+        lo, hi = np.minimum(r, c), np.maximum(r, c)
+        key = lo * self.n + hi
+        s = np.searchsorted(self._keys, key)
+        bad = (s >= len(self._keys)) | (self._keys[np.minimum(s, len(self._keys) - 1)] != key)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise FacerigError(f"entry ({int(r[k])}, {int(c[k])}) lies outside the analysed pattern")
+        return s
+
+    def values(self, A: sp.spmatrix) -> np.ndarray:
+        """The upper-triangle values of a matrix of this pattern, in ``upper.data`` order."""
+        U = sp.triu(sp.csr_matrix(A), format="coo")
+        out = np.zeros(self.upper.nnz)
+        np.add.at(out, self.slots(U.row, U.col), U.data)
+        return out
+
+    def factorize(self, values: np.ndarray) -> "PardisoFactor":
+        """Numeric factorization for new values on the analysed pattern.
+
+        Parameters
+        ----------
+        values : (nnz,) array
+            The upper triangle's values in ``upper.data`` order.
+
+        Returns
+        -------
+        PardisoFactor
+            Valid until the next :meth:`factorize` of this analysis (PARDISO
+            keeps one numeric factor per analysis); solving with an older one
+            raises.
+
+        Raises
+        ------
+        FacerigError
+            If the values are not finite or the matrix is not positive definite.
+        """
+        a = np.ascontiguousarray(values, dtype=np.float64)
+        if a.shape != (self.upper.nnz,):
+            raise FacerigError(f"expected {self.upper.nnz} values, got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise FacerigError("matrix has non-finite entries")
+        self._a = a.copy()
+        try:
+            self._call(22)
+        except FacerigError as e:
+            self._current = None
+            raise FacerigError(f"numeric factorization failed: {e}") from None
+        self.factorizations += 1
+        SparseCholesky.factorizations += 1
+        self._current = PardisoFactor(self, self.factorizations)
+        return self._current
+
+    def _call(self, phase: int, b=None, x=None, nrhs: int = 1) -> None:
+        P, i32 = ctypes.POINTER, ctypes.c_int32
+        err = i32(0)
+        self._lib.pardiso(
+            self._pt.ctypes.data_as(P(ctypes.c_int64)), ctypes.byref(i32(1)), ctypes.byref(i32(1)),
+            ctypes.byref(i32(2)), ctypes.byref(i32(phase)), ctypes.byref(i32(self.n)),
+            self._a.ctypes.data, self._ia.ctypes.data_as(P(i32)), self._ja.ctypes.data_as(P(i32)),
+            self._perm.ctypes.data_as(P(i32)), ctypes.byref(i32(nrhs)),
+            self._iparm.ctypes.data_as(P(i32)), ctypes.byref(i32(0)),
+            None if b is None else b.ctypes.data, None if x is None else x.ctypes.data,
+            ctypes.byref(err))
+        if err.value:
+            why = {-4: "zero pivot", -2: "not enough memory", -3: "reordering problem"}
+            raise FacerigError(f"PARDISO phase {phase} error {err.value} "
+                               f"({why.get(err.value, 'see the MKL PARDISO documentation')})")
+
+    def __del__(self):
+        try:
+            if self._pt.any():
+                self._call(-1)
+        except Exception:
+            pass
+
+
+class PardisoFactor:
+    """One numeric factorization of a :class:`SymbolicCholesky` pattern; solves with it."""
+
+    def __init__(self, symbolic: SymbolicCholesky, number: int):
+        self.symbolic = symbolic
+        self.number = number
+        self.n = symbolic.n
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve ``A X = rhs`` for one (N,) or many (N, k) right-hand sides.
+
+        Parameters
+        ----------
+        rhs : (N,) or (N, k) array
+
+        Returns
+        -------
+        ndarray of the shape of ``rhs``
+        """
+        s = self.symbolic
+        if s._current is not self:
+            raise FacerigError("this factorization was replaced by a later one of the same analysis")
+        b = _check_rhs(rhs, self.n)
+        if b.ndim == 2 and b.shape[1] == 0:
+            return b.copy()
+        B = np.asfortranarray(b)
+        X = np.zeros_like(B)
+        s._call(33, B, X, 1 if b.ndim == 1 else b.shape[1])
+        return np.ascontiguousarray(X)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from facerig.curvenet import Curvenet
+from facerig.errors import CurvenetError
 from facerig.parametrize import parametrize
 from facerig.solver import SparseCholesky
 from tests.conftest import grid_mesh
@@ -64,14 +65,18 @@ def test_weight_edit_reuses_the_factorization():
     assert abs(fresh["u"] - again["u"]).max() < 1e-12
 
 
-def test_stale_binding_refused():
+def test_binding_follows_a_structural_edit():
     m = grid_mesh(10, 10)
     net, ids = _loop_net(m, (0.5, 0.5), 0.3)
     net.set_weight("u", ids[0], 1.0)
     p = parametrize(m, net)
     net.insert_point("loop", 1, position=[0.8, 0.6, 0])
-    with pytest.raises(Exception, match="changed"):
-        parametrize(m, net, binding=p.binding)
+    edited = parametrize(m, net, binding=p.binding)
+    assert edited.binding is p.binding and p.binding.revision == 1
+    assert abs(edited["u"] - parametrize(m, net)["u"]).max() < 1e-10
+    other, _ = _loop_net(m, (0.4, 0.5), 0.2)
+    with pytest.raises(CurvenetError, match="another curvenet"):
+        parametrize(m, other, binding=p.binding)
 
 
 def test_unreached_component_gets_fill_and_is_reported():
