@@ -162,8 +162,15 @@ class Binding:
         return values
 
     def _full(self, values: np.ndarray) -> sp.csr_matrix:
-        U = sp.csr_matrix((values, self._upper.indices, self._upper.indptr), shape=self._upper.shape)
-        return (U + sp.triu(U, k=1, format="csr").T).tocsr()
+        # Built from entries, not by adding matrices: sums drop explicit zeros,
+        # and the matrix must keep L's whole pattern.
+        r, c = self._upper_rows, self._upper_cols
+        off = r != c
+        A = sp.csr_matrix((np.concatenate([values, values[off]]),
+                           (np.concatenate([r, c[off]]), np.concatenate([c, r[off]]))),
+                          shape=self._upper.shape)
+        A.sort_indices()
+        return A
 
     def _sync(self) -> None:
         if self.curvenet.structure_version != self.structure_version:

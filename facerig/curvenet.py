@@ -295,6 +295,74 @@ class Curvenet:
         self.structure_version += 1
         return pid
 
+    def move_point(self, point_id: int, position=None, vertex: int | None = None,
+                   component: int | None = None) -> None:
+        """Re-root a control point elsewhere on the surface, keeping every weight.
+
+        Parameters
+        ----------
+        point_id : int
+        position, vertex, component
+            As in :meth:`add_point`.
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [3], [0, 1, 2])
+        >>> net = Curvenet(m); p = net.add_point(vertex=0)
+        >>> net.move_point(p, position=[0.5, 0.5, 1.0]); net.rest_positions.round(6).tolist()
+        [[0.5, 0.5, 0.0]]
+        """
+        i = self._check_point(point_id)
+        if (position is None) == (vertex is None):
+            raise CurvenetError("move_point needs exactly one of position= or vertex=")
+        # Root it as a new point would be (same checks), then take its place.
+        j = (self.add_points(vertices=[vertex]) if vertex is not None
+             else self.add_points(positions=[position], component=component))[0]
+        self._face[i], self._vids[i], self._bary[i] = self._face.pop(j), self._vids.pop(j), self._bary.pop(j)
+        self.structure_version += 1
+
+    def remove_point(self, point_id: int) -> None:
+        """Remove a control point from the net and from every curve through it.
+
+        Later points are renumbered down by one; every other point keeps its
+        weights (the removed point's own hand-set values go with it).
+
+        Raises
+        ------
+        CurvenetError
+            If a curve would be left too short or with a zero-length segment
+            (naming it): remove or edit that curve first.
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> net = Curvenet(m); ids = net.add_points(vertices=[0, 1, 2])
+        >>> _ = net.add_curve(ids, name="c"); net.set_weight("u", 2, 1.0)
+        >>> net.remove_point(1); net.curve("c").points, net.set_values("u")
+        ([0, 1], {1: 1.0})
+        """
+        i = self._check_point(point_id)
+        for c in self._curves:
+            if i not in c.points:
+                continue
+            left = [p for p in c.points if p != i]
+            need = 3 if c.closed else 2
+            chain = left + left[:1] if c.closed else left
+            if len(left) < need or any(a == b for a, b in zip(chain[:-1], chain[1:])):
+                raise CurvenetError(f"removing point {i} would leave curve '{c.name}' with "
+                                    f"{len(left)} point(s) or a repeated point; remove that curve first")
+        for c in self._curves:
+            c.points = [p - (p > i) for p in c.points if p != i]
+        for name, vals in self._maps.items():
+            self._maps[name] = {k - (k > i): v for k, v in vals.items() if k != i}
+        del self._face[i], self._vids[i], self._bary[i]
+        self.structure_version += 1
+
+    def remove_curve(self, name: str) -> None:
+        """Remove a curve (its points stay in the pool, with their weights)."""
+        self._curves.remove(self.curve(name))
+        self.structure_version += 1
+
     def segments(self) -> np.ndarray:
         """(E, 2) control point pairs joined by a curve segment (one row per segment)."""
         rows = []

@@ -78,3 +78,41 @@ def test_degenerate_face_stays_finite():
     assert abs(L @ np.ones(6)).max() < 1e-12
     assert abs(L - L.T).max() == 0
     assert isinstance(L, sp.csr_matrix)
+
+
+def _reference_laplacian(mesh):
+    """The whole-array assembly the compiled one replaced: face_stiffness + COO sum."""
+    from facerig.laplacian import face_stiffness
+    offsets, counts = mesh.face_offsets, mesh.face_counts
+    eps = 1e-12 * mesh.mean_edge_length() ** 2
+    rows, cols, vals = [], [], []
+    for n in np.unique(counts):
+        faces = np.flatnonzero(counts == n)
+        idx = mesh.face_indices[offsets[faces][:, None] + np.arange(n)]
+        rows.append(np.repeat(idx, n, axis=1).ravel())
+        cols.append(np.tile(idx, (1, n)).ravel())
+        vals.append(face_stiffness(mesh.points[idx], 1.0, eps).ravel())
+    L = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(mesh.n_points,) * 2).tocsr()
+    return (L + L.T) * 0.5
+
+
+@pytest.mark.parametrize("kind", ["quad", "tri", "mixed"])
+def test_compiled_assembly_equals_the_whole_array_one(kind):
+    m = _curved(grid_mesh(13, 11, kind, jitter=0.3))
+    R = _reference_laplacian(m)
+    assert abs(polygon_laplacian(m) - R).max() <= 1e-12 * abs(R).max()
+
+
+def test_compiled_assembly_equals_the_whole_array_one_on_ict(ict_mesh):
+    R = _reference_laplacian(ict_mesh)
+    assert abs(polygon_laplacian(ict_mesh) - R).max() <= 1e-12 * abs(R).max()
+
+
+def test_pattern_keeps_zero_weights_and_the_diagonal():
+    # The right angle's opposite edge has cotangent weight exactly 0, and point 3 is
+    # on no face: both keep their place in the pattern.
+    m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5]], [3], [0, 1, 2])
+    L = polygon_laplacian(m)
+    assert L.nnz == 10 and L[1, 2] == 0 and L[3, 3] == 0
+    assert np.diff(L.indptr).tolist() == [3, 3, 3, 1]
