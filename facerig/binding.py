@@ -30,8 +30,12 @@ from .curvenet import Curvenet
 from .errors import CurvenetError
 from .laplacian import assemble_laplacian, face_blocks, laplacian_pattern
 from .mesh import PolyMesh
-from .raster import Raster, rasterize
+from .raster import Raster, curve_key, rasterize
 from .solver import SparseCholesky, SymbolicCholesky, pardiso_available
+
+
+_FIELDS = ("face", "vertices", "weights", "positions", "distance")
+_PAIRS = np.array([(a, b) for a in range(3) for b in range(3)]).T   # corner pairs of a sample
 
 
 class Binding:
@@ -113,6 +117,8 @@ class Binding:
         self.symbolic = (SymbolicCholesky(self._structure(U), ordering)
                          if pardiso_available() else None)
         self._locators: dict[tuple, SurfaceLocator] = {}
+        self._samples: dict = {}        # per-curve rasterization, reused across edits
+        self._projections: dict = {}    # per-curve closest points, reused across edits
         self.revision = 0
         self._bind()
 
@@ -125,7 +131,7 @@ class Binding:
         """Everything that depends on the net's points and curves: S, B, held, the factor."""
         mesh, net = self.mesh, self.curvenet
         self.structure_version = net.structure_version
-        raster = rasterize(net, self.density)
+        raster = rasterize(net, self.density, self._samples)
         hit = self._project(mesh, net, raster)
         comps = mesh.components
         reached = np.zeros(mesh.n_components, dtype=bool)
@@ -145,9 +151,9 @@ class Binding:
     def _system_values(self, hit: SurfacePoints, held: np.ndarray) -> np.ndarray:
         """The upper triangle of ``L + κBᵀB`` (identity on held points), on L's pattern."""
         v, w = hit.vertices, hit.weights
-        a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-        rows, cols = v[:, a.ravel()].ravel(), v[:, b.ravel()].ravel()
-        ww = (w[:, a.ravel()] * w[:, b.ravel()]).ravel()
+        a, b = _PAIRS
+        rows, cols = v[:, a].ravel(), v[:, b].ravel()
+        ww = (w[:, a] * w[:, b]).ravel()
         keep = rows <= cols
         if self.symbolic is not None:
             slots = self.symbolic.slots(rows[keep], cols[keep])
@@ -224,32 +230,41 @@ class Binding:
         """Closest points of the samples, each on the parts its curve is rooted on.
 
         A curve on the skin must not bind to teeth or an eyeball that happen
-        to lie closer to some of its samples.
+        to lie closer to some of its samples. Curves an edit left as they
+        were keep their projections from the last bind.
         """
         comps = mesh.components
         _, vids, _ = curvenet.bindings()
+        X = curvenet.rest_positions
         samples = raster.samples
-        groups: dict[tuple, list[int]] = {}
-        for k, c in enumerate(curvenet.curves):
-            groups.setdefault(tuple(np.unique(comps[vids[c.points, 0]]).tolist()), []).append(k)
         face_comp = mesh.face_components
-        parts = []
-        for key, curves in groups.items():
-            rows = np.flatnonzero(np.isin(raster.curve, curves))
-            if len(key) == 1 and curvenet.mesh is mesh:
-                # The net already holds a tree over one part of its own mesh: reuse it.
-                loc = curvenet.component_locator(key[0])
+        pieces, todo, keys = {}, {}, []
+        for k, c in enumerate(curvenet.curves):
+            part = tuple(np.unique(comps[vids[c.points, 0]]).tolist())
+            keys.append((curve_key(curvenet, k, X), part))
+            if keys[k] in self._projections:
+                pieces[k] = self._projections[keys[k]]
             else:
-                if key not in self._locators:
-                    self._locators[key] = SurfaceLocator(mesh, np.isin(face_comp, key))
-                loc = self._locators[key]
-            parts.append((rows, loc.project(samples[rows])))
-        order = np.concatenate([r for r, _ in parts])
-        inv = np.empty_like(order)
-        inv[order] = np.arange(len(order))
-        cat = lambda f: np.concatenate([getattr(h, f) for _, h in parts])[inv]  # noqa: E731
-        return SurfacePoints(cat("face"), cat("vertices"), cat("weights"), cat("positions"),
-                             cat("distance"))
+                todo.setdefault(part, []).append(k)
+        for part, curves in todo.items():
+            rows = np.concatenate([np.arange(raster.slices[k].start, raster.slices[k].stop)
+                                   for k in curves])
+            if len(part) == 1 and curvenet.mesh is mesh:
+                # The net already holds a tree over one part of its own mesh: reuse it.
+                loc = curvenet.component_locator(part[0])
+            else:
+                if part not in self._locators:
+                    self._locators[part] = SurfaceLocator(mesh, np.isin(face_comp, part))
+                loc = self._locators[part]
+            hit = loc.project(samples[rows])
+            at = 0
+            for k in curves:
+                n = raster.slices[k].stop - raster.slices[k].start
+                pieces[k] = tuple(getattr(hit, f)[at:at + n] for f in _FIELDS)
+                at += n
+        self._projections = {keys[k]: pieces[k] for k in pieces}
+        return SurfacePoints(*(np.concatenate([pieces[k][i] for k in range(len(pieces))])
+                               for i in range(len(_FIELDS))))
 
     @property
     def S(self) -> sp.csr_matrix:

@@ -270,7 +270,8 @@ class Curvenet:
         self.structure_version += 1
         return name
 
-    def insert_point(self, curve: str, index: int, position=None, vertex: int | None = None) -> int:
+    def insert_point(self, curve: str, index: int, position=None, vertex: int | None = None,
+                     component: int | None = None) -> int:
         """Insert a new control point into a curve, keeping every existing weight.
 
         Parameters
@@ -279,7 +280,7 @@ class Curvenet:
             The curve's name.
         index : int
             Position in the curve's chain the new point takes (0 = first).
-        position, vertex
+        position, vertex, component
             As in :meth:`add_point`.
 
         Returns
@@ -290,7 +291,7 @@ class Curvenet:
         c = self.curve(curve)
         if not 0 <= index <= len(c.points):
             raise CurvenetError(f"index {index} is outside curve '{curve}' (0..{len(c.points)})")
-        pid = self.add_point(position=position, vertex=vertex)
+        pid = self.add_point(position=position, vertex=vertex, component=component)
         c.points.insert(index, pid)
         self.structure_version += 1
         return pid

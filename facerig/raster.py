@@ -54,7 +54,13 @@ def curve_splines(net: Curvenet) -> list[CatmullRom]:
     return [CatmullRom(X[c.points], closed=c.closed, name=c.name) for c in net.curves]
 
 
-def rasterize(net: Curvenet, density: float = 5.0) -> Raster:
+def curve_key(net: Curvenet, k: int, X: np.ndarray) -> tuple:
+    """What curve k's samples depend on: its chain, closedness and rest control positions."""
+    c = net.curves[k]
+    return (tuple(c.points), bool(c.closed), X[c.points].tobytes())
+
+
+def rasterize(net: Curvenet, density: float = 5.0, cache: dict | None = None) -> Raster:
     """Sample every curve of a net densely and build the stencil S.
 
     Parameters
@@ -63,6 +69,10 @@ def rasterize(net: Curvenet, density: float = 5.0) -> Raster:
         A net with at least one curve.
     density : float
         Samples per mean mesh edge length along each curve.
+    cache : dict, optional
+        Per-curve results of an earlier call with the same density, keyed by
+        :func:`curve_key`; curves an edit left as they were are not sampled
+        again. Updated to hold this call's curves only.
 
     Returns
     -------
@@ -83,23 +93,35 @@ def rasterize(net: Curvenet, density: float = 5.0) -> Raster:
     if not (np.isfinite(density) and density > 0):
         raise CurvenetError(f"density must be a positive number, got {density!r}")
     mean_edge = net.mesh.mean_edge_length()
+    X = net.rest_positions
     rows, cols, vals, curve_of, params, slices = [], [], [], [], [], []
     start = 0
-    for k, (c, spline) in enumerate(zip(net.curves, curve_splines(net))):
-        count = max(ceil(density * spline.length() / mean_edge), 2 if not c.closed else 3)
-        if not c.closed:
-            count += 1          # both ends are samples
-        s = spline.arclength_parameters(count)
-        idx, w = spline.stencil(s)
-        gidx = np.asarray(c.points)[idx]
+    fresh = {}
+    for k, c in enumerate(net.curves):
+        key = curve_key(net, k, X)
+        hit = cache.get(key) if cache is not None else None
+        if hit is None:
+            spline = CatmullRom(X[c.points], closed=c.closed, name=c.name)
+            count = max(ceil(density * spline.length() / mean_edge), 2 if not c.closed else 3)
+            if not c.closed:
+                count += 1          # both ends are samples
+            s = spline.arclength_parameters(count)
+            idx, w = spline.stencil(s)
+            hit = (s, np.asarray(c.points)[idx].ravel(), w.ravel())
+        fresh[key] = hit
+        s, gidx, w = hit
+        count = len(s)
         rows.append(np.repeat(np.arange(start, start + count), 4))
-        cols.append(gidx.ravel())
-        vals.append(w.ravel())
+        cols.append(gidx)
+        vals.append(w)
         curve_of.append(np.full(count, k))
         params.append(s)
         slices.append(slice(start, start + count))
         start += count
+    if cache is not None:
+        cache.clear()
+        cache.update(fresh)
     S = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(start, net.n_points))
     S.eliminate_zeros()
-    return Raster(S, S @ net.rest_positions, np.concatenate(curve_of), np.concatenate(params), slices)
+    return Raster(S, S @ X, np.concatenate(curve_of), np.concatenate(params), slices)

@@ -103,6 +103,7 @@ def _check_rhs(rhs, n: int) -> np.ndarray:
 # -- PARDISO ------------------------------------------------------------------
 
 _MKL = None
+_MKL_DOMAIN_PARDISO = 4
 
 
 def _mkl():
@@ -117,6 +118,11 @@ def _mkl():
                                     ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, ctypes.c_void_p, P(i32)]
             lib.pardiso.restype = None
+            # One thread unless MKL_NUM_THREADS says otherwise: measured on a
+            # shared two-core machine, two PARDISO threads were 2-4x slower than
+            # one whenever other work held a core (threads spin on each other).
+            threads = int(os.environ.get("MKL_NUM_THREADS", "1") or 1)
+            lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(threads), ctypes.c_int(_MKL_DOMAIN_PARDISO))
             _MKL = lib
         except Exception:  # no MKL wheel for this platform: the cholespy fallback is used
             _MKL = False

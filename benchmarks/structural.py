@@ -1,0 +1,157 @@
+"""Structural curvenet edits against a full rebind and against ``igl.harmonic``.
+
+A structural edit changes the net's points or curves: here, inserting a point
+into the longest curve, and adding a curve (four new points chained from an
+existing one). On a bound net the binding follows the edit, reusing the
+Laplacian, the AABB trees and the symbolic analysis of ``L + κBᵀB``; only
+rasterization, closest points and the numeric factorization are redone.
+Timed, interleaved round by round in one process (medians):
+
+- ``edit``: the edit and the 4-map re-solve on the bound net
+  (``binding.solve(binding.S @ net.weight_matrix())``);
+- ``rebind``: ``Binding(mesh, net)`` from scratch and the same solve;
+- ``igl.harmonic``: libigl's harmonic solve of the same 4 maps on the skin
+  component alone, with hard constraints at the vertices nearest the same
+  samples (the call alone: building its constraints is not timed).
+
+Each edit is undone, untimed, after its round. Run
+``python -m benchmarks.structural --size ict|N``; prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import igl
+import numpy as np
+
+from facerig.binding import Binding
+from facerig.solver import ORDERINGS, SymbolicCholesky, pardiso_available
+
+from .cases import load_case, template_net
+from .timing import progress, timed
+
+
+def _longest(net):
+    return max(net.curves, key=lambda c: len(c.points))
+
+
+def _component(net, pid: int) -> int:
+    return int(net.mesh.components[net.bindings()[1][pid, 0]])
+
+
+def edits(net) -> dict:
+    """The structural edits: name → (do, undo), each a zero-argument callable."""
+    c = _longest(net)
+    k = len(c.points) // 2
+    X = net.rest_positions
+    comp = _component(net, c.points[k])
+    mid = 0.5 * (X[c.points[k - 1]] + X[c.points[k]])
+    state = {}
+
+    def insert():
+        state["pid"] = net.insert_point(c.name, k, position=mid, component=comp)
+
+    def add_curve():
+        # From the longest curve's middle point, a chain that bends a quarter of
+        # the way toward the net's centre.
+        a = X[c.points[k]]
+        centre = X.mean(axis=0)
+        pts = [a + t * (centre - a) * 0.5 + np.sin(np.pi * t) * 0.1 * (X[c.points[0]] - a)
+               for t in (0.15, 0.3, 0.45, 0.6)]
+        ids = net.add_points(positions=pts, component=comp)
+        state["curve"] = net.add_curve([c.points[k], *ids], name="bench_added")
+        state["ids"] = ids
+
+    def unadd():
+        net.remove_curve(state["curve"])
+        for i in sorted(state["ids"], reverse=True):
+            net.remove_point(i)
+
+    return {"insert a point": (insert, lambda: net.remove_point(state["pid"])),
+            "add a curve": (add_curve, unadd)}
+
+
+def harmonic_problem(binding, net):
+    """igl.harmonic's inputs for the net as it is: the skin component, constraints, values."""
+    mesh = binding.mesh
+    hit = binding.surface
+    comps = mesh.components
+    skin = np.bincount(comps[hit.vertices[:, 0]]).argmax()
+    tri, tri_face = mesh.triangles
+    F = tri[mesh.face_components[tri_face] == skin]
+    keep = np.unique(F)
+    new = np.full(mesh.n_points, -1)
+    new[keep] = np.arange(len(keep))
+    near = hit.vertices[np.arange(len(hit.face)), hit.weights.argmax(axis=1)]
+    on = comps[near] == skin
+    values = binding.S @ net.weight_matrix()
+    b, inv = np.unique(new[near[on]], return_inverse=True)
+    bc = np.zeros((len(b), values.shape[1]))
+    np.add.at(bc, inv, values[on])
+    bc /= np.bincount(inv)[:, None]
+    return (np.ascontiguousarray(mesh.points[keep]), np.ascontiguousarray(new[F], dtype=np.int64),
+            b.astype(np.int64), bc)
+
+
+def orderings(binding, repeat: int) -> dict:
+    """Analysis and numeric factorization seconds of each fill-reducing ordering."""
+    out = {}
+    if not pardiso_available():
+        return out
+    structure = binding.symbolic.upper
+    values = binding._values
+    for name in ORDERINGS:
+        t_an, s = timed(lambda: SymbolicCholesky(structure, name))
+        t_f = min(timed(lambda: s.factorize(values))[0] for _ in range(repeat))
+        out[name] = {"analyze": t_an, "factorize": t_f, "fill": s.fill}
+    return out
+
+
+def measure(size: str = "ict", repeat: int | None = None) -> dict:
+    """Time the structural edits, a full rebind and igl.harmonic (module docstring)."""
+    label, mesh, landmarks = load_case(size)
+    progress(f"structural: {label}, template refit")
+    opened, net = template_net(mesh, landmarks)
+    n = opened.n_points
+    repeat = repeat or (7 if n < 50_000 else 3 if n < 200_000 else 1)
+    t_bind, binding = timed(lambda: Binding(opened, net))
+    solve4 = lambda: binding.solve(binding.S @ net.weight_matrix())  # noqa: E731
+    solve4()
+    analyses = binding.symbolic.analyses if binding.symbolic is not None else None
+    times = {}
+    for name, (do, undo) in edits(net).items():
+        progress(f"structural: {name}, {repeat} rounds")
+        rows = {"edit": [], "rebind": [], "igl.harmonic": []}
+        for _ in range(repeat):
+            rows["edit"].append(timed(lambda: (do(), solve4()))[0])
+            rows["rebind"].append(timed(lambda: Binding(opened, net).solve(
+                binding.S @ net.weight_matrix()))[0])
+            V, F, b, bc = harmonic_problem(binding, net)
+            rows["igl.harmonic"].append(timed(lambda: igl.harmonic(V, F, b, bc, 1))[0])
+            undo()
+        times[name] = {k: float(np.median(v)) for k, v in rows.items()}
+    solve4()
+    out = {"label": label, "points": n, "samples": binding.raster.n_samples,
+           "control_points": net.n_points, "curves": len(net.curves), "rounds": repeat,
+           "first_bind": t_bind, "times": times,
+           "backend": "pardiso" if binding.symbolic is not None else "cholespy",
+           "ordering": binding.symbolic.ordering if binding.symbolic is not None else None,
+           "analyses_before": analyses,
+           "analyses_after": binding.symbolic.analyses if binding.symbolic is not None else None,
+           "factorizations": binding.symbolic.factorizations if binding.symbolic is not None else None,
+           "orderings": orderings(binding, 2 if n < 200_000 else 1)}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default="ict", help="'ict' (default) or points of the built-in face")
+    print(json.dumps(measure(ap.parse_args(argv).size), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
