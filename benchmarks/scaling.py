@@ -32,7 +32,7 @@ from facerig.solver import SparseCholesky
 from .cases import load_case, template_net
 from .timing import interleaved, peak_rss_mb, progress, timed
 
-BIND_PIECES = ("rasterize", "AABB trees", "closest points", "Laplacian", "factorize")
+BIND_PIECES = ("rasterize", "AABB trees", "closest points", "Laplacian", "analyze", "factorize")
 
 
 @contextlib.contextmanager
@@ -41,13 +41,15 @@ def bind_breakdown(acc: dict):
 
     Wraps the names ``facerig.binding`` calls (``rasterize``,
     ``SurfaceLocator`` — its tree build and its queries apart —
-    ``face_blocks`` and ``assemble_laplacian``, ``SparseCholesky``) with timers that add their
+    ``face_blocks``, ``laplacian_pattern`` and ``assemble_laplacian``,
+    ``SymbolicCholesky`` — its analysis and its numeric factorizations apart —
+    and the cholespy fallback ``SparseCholesky``) with timers that add their
     seconds to ``acc[piece]``; the library is untouched outside the ``with``
     block.
     """
-    names = {"rasterize": "rasterize", "face_blocks": "Laplacian", "assemble_laplacian": "Laplacian",
-             "SparseCholesky": "factorize"}
-    saved = {n: getattr(binding_module, n) for n in (*names, "SurfaceLocator")}
+    names = {"rasterize": "rasterize", "face_blocks": "Laplacian", "laplacian_pattern": "Laplacian",
+             "assemble_laplacian": "Laplacian", "SparseCholesky": "factorize"}
+    saved = {n: getattr(binding_module, n) for n in (*names, "SurfaceLocator", "SymbolicCholesky")}
 
     def timer(fn, piece):
         def wrapped(*a, **k):
@@ -60,6 +62,13 @@ def bind_breakdown(acc: dict):
         def __init__(self, *a, **k):
             timer(super().__init__, "AABB trees")(*a, **k)
 
+    class TimedSymbolic(saved["SymbolicCholesky"]):
+        def __init__(self, *a, **k):
+            timer(super().__init__, "analyze")(*a, **k)
+
+        def factorize(self, values):
+            return timer(super().factorize, "factorize")(values)
+
     # Queries are timed on the class itself: the binding also queries the
     # trees its curvenet already holds (built before the bind, not counted).
     locator_class = saved["SurfaceLocator"]
@@ -68,6 +77,7 @@ def bind_breakdown(acc: dict):
         for n, piece in names.items():
             setattr(binding_module, n, timer(saved[n], piece))
         binding_module.SurfaceLocator = TimedLocator
+        binding_module.SymbolicCholesky = TimedSymbolic
         locator_class.project = lambda self, queries: timer(project, "closest points")(self, queries)
         yield acc
     finally:
