@@ -177,3 +177,37 @@ def test_removing_a_point_a_curve_needs_is_refused():
         for _ in range(2):
             net.remove_point(net.curve("spoke").points[0])
     assert len(net.curve("spoke").points) == 2
+
+
+def _add_cheek_curve(net, frame):
+    """A new open curve from the end of spoke0, out along the mouth's x axis, on the skin."""
+    start = net.curve("spoke0").points[-1]
+    X = net.rest_positions
+    comp = int(net.mesh.components[net.bindings()[1][start, 0]])
+    step = 0.25 * frame.half_width * np.asarray(frame.x)
+    ids = net.add_points(positions=[X[start] + k * step for k in (1, 2, 3)], component=comp)
+    return net.add_curve([start, *ids], name="cheek")
+
+
+def test_face_rig_edit_adds_a_curve_and_poses_as_built_in_one_go():
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+    from rigs.face.rig import assemble
+
+    mesh = default_face(3000)
+    built = build(mesh, default_landmarks(mesh))
+    plain = lambda net: assemble(built.mesh, net, built.frame, dict(built.metadata),  # noqa: E731
+                                 kappa=built.binding.kappa, density=built.binding.density,
+                                 contact=False, untangle=False)
+    rig = plain(Curvenet.from_json(built.curvenet.to_json(), built.mesh))
+    before = rig.pose(smile_l=1.0, jaw_open=0.5)
+    with rig.edit() as net:
+        _add_cheek_curve(net, rig.frame)
+    edited = rig.pose(smile_l=1.0, jaw_open=0.5)
+    once = plain(Curvenet.from_json(rig.curvenet.to_json(), rig.mesh)).pose(smile_l=1.0, jaw_open=0.5)
+    scale = np.abs(once - rig.mesh.points).max()
+    assert np.abs(edited - once).max() <= 1e-10 * max(scale, 1.0)
+    assert np.abs(edited - before).max() > 1e-6 * scale
+    if rig.binding.symbolic is not None:
+        assert rig.binding.symbolic.analyses == 1 and rig.binding.revision == 1
+    assert "cheek" in [c.name for c in rig.graph.nodes["mover"].mover.curvenet.curves]

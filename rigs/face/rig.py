@@ -19,6 +19,7 @@ the other lip (or a lip's inner wall through its outer skin) back out, and
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from typing import Mapping
 
 import numpy as np
@@ -208,6 +209,12 @@ class MouthPoser(Node):
         self.axes = np.stack([frame.x, frame.y, frame.z])
         self._weights = None
 
+    def rebase(self, rest_controls: np.ndarray) -> None:
+        """Take a new set of rest control points (after a structural edit of the net)."""
+        self.rest = np.asarray(rest_controls, float)
+        self.local = self.frame.to_local(self.rest)
+        self._weights = None
+
     def compute(self, transforms, **inputs) -> dict:
         w = {k: np.asarray(inputs[k]) for k in NET_REMAPS}
         # The weights change only when a map or remap is edited; a pose changes
@@ -322,6 +329,50 @@ class FaceRig(Rig):
         self._revision += 1
         self.graph.set("net_maps.revision", self._revision)
 
+    @contextmanager
+    def edit(self):
+        """Edit the curvenet's points and curves on the built rig; on leaving, the rig follows.
+
+        The binding follows the net (numeric refactorization only: the
+        Laplacian, the trees and the symbolic analysis are kept), the Profile
+        Mover is re-framed on it and the poser takes the new rest points; every
+        weight, remap and control is kept, and the next pose uses the edited net.
+
+        Yields
+        ------
+        Curvenet
+            The rig's net, to edit (``add_points``, ``add_curve``, ``insert_point``, …).
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> spoke = rig.curvenet.curve("spoke0").points
+        >>> with rig.edit() as net:
+        ...     _ = net.insert_point("spoke0", 1, position=net.rest_positions[spoke[:2]].mean(0))
+        >>> rig.pose(smile_l=1.0).shape == rig.mesh.points.shape
+        True
+        """
+        version = self.curvenet.structure_version
+        try:
+            yield self.curvenet
+        finally:
+            if self.curvenet.structure_version != version:
+                self._follow_net()
+
+    def _follow_net(self) -> None:
+        binding = self.binding.update()
+        nodes = self.graph.nodes
+        nodes["poser"].rebase(self.curvenet.rest_positions)
+        old = nodes["mover"].mover
+        nodes["mover"].mover = ProfileMover(self.mesh, self.curvenet, binding=binding, cross=old.cross,
+                                            frame_density=old.frame_density)
+        if not np.array_equal(nodes["out"].held, binding.held):
+            nodes["out"].__init__(self.mesh.points, binding.held, _held_jaw(self.mesh, self.frame, binding.held))
+        self._revision += 1
+        self.graph.set("net_maps.revision", self._revision)
+
     def face_region(self) -> np.ndarray:
         """(F,) bool: the faces in front, around the mouth, nose to below the chin, and the
         front of the mouth bag (for pictures)."""
@@ -418,6 +469,15 @@ def _add_remap(g: Graph, name: str, src: str, keys) -> None:
     g.connect(f"{name}.y", f"poser.{name}")
 
 
+def _held_jaw(mesh: PolyMesh, frame: MouthFrame, held: np.ndarray) -> np.ndarray:
+    """Unreached parts below the seam (lower teeth, gums) follow the jaw: 1 there, else 0."""
+    below = frame.to_local(mesh.points)[:, 1] < 0
+    comp = mesh.components
+    frac = np.bincount(comp, weights=below.astype(float), minlength=mesh.n_components) / np.maximum(
+        np.bincount(comp, minlength=mesh.n_components), 1)
+    return np.where(held, (frac[comp] > 0.5).astype(float), 0.0)
+
+
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
              kappa: float | None = None, density: float = 5.0, contact: bool = True,
              untangle: bool = True) -> FaceRig:
@@ -466,14 +526,8 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.add(RemapNode(), "gate")
     g.connect("parametrize.radial", "gate.x")
     g.set("gate.spline", RemapSpline(GATE_KEYS))
-    # Unreached parts below the seam (lower teeth, gums) follow the jaw.
     held = binding.held
-    below = frame.to_local(mesh.points)[:, 1] < 0
-    comp = mesh.components
-    frac = np.bincount(comp, weights=below.astype(float), minlength=mesh.n_components) / np.maximum(
-        np.bincount(comp, minlength=mesh.n_components), 1)
-    held_jaw = np.where(held, (frac[comp] > 0.5).astype(float), 0.0)
-    g.add(FaceOutput(mesh.points, held, held_jaw), "out")
+    g.add(FaceOutput(mesh.points, held, _held_jaw(mesh, frame, held)), "out")
     g.connect("mover.points", "out.deformed")
     g.connect("gate.y", "out.gate")
     g.connect("jaw.transforms", "out.transforms")
