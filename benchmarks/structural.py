@@ -14,14 +14,19 @@ Timed, interleaved round by round in one process (medians):
   component alone, with hard constraints at the vertices nearest the same
   samples (the call alone: building its constraints is not timed).
 
-Each edit is undone, untimed, after its round. Run
-``python -m benchmarks.structural --size ict|N``; prints JSON.
+Each edit is undone, untimed, after its round. The rebind column is also
+the first-bind cost (bind + factorize + 4 maps) at that size. Run
+``python -m benchmarks.structural --size ict|N`` (prints JSON), or
+``--sizes ict,100000,400000`` to run each size in a fresh process and write
+``benchmarks/results/structural.json`` and ``structural.md`` (a section of
+BENCHMARKS.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 
 import igl
@@ -30,8 +35,8 @@ import numpy as np
 from facerig.binding import Binding
 from facerig.solver import ORDERINGS, SymbolicCholesky, pardiso_available
 
-from .cases import load_case, template_net
-from .timing import progress, timed
+from .cases import RESULTS, ROOT, load_case, template_net
+from .timing import machine, progress, timed
 
 
 def _longest(net):
@@ -146,10 +151,70 @@ def measure(size: str = "ict", repeat: int | None = None) -> dict:
     return out
 
 
+GOALS = {"ict": 0.050, "400000": 3.0}
+
+
+def _ms(t: float) -> str:
+    return f"{1e3 * t:.1f}" if t < 1 else f"{1e3 * t:,.0f}"
+
+
+def markdown(results: list[dict]) -> str:
+    """The BENCHMARKS.md section for results of several sizes."""
+    m = machine()
+    lines = ["## Structural curvenet edits", "",
+             "Inserting a point into the longest curve, and adding a curve of four new points "
+             "chained from it, on a bound net (the binding follows the edit: rasterize and project "
+             "the changed curves, numeric refactorization on the analysed pattern, solve 4 maps), "
+             "against a full rebind (`Binding(mesh, net)` + the same solve: every piece from "
+             "scratch) and against libigl's `igl.harmonic` of the same 4 maps on the skin "
+             "component, hard constraints at the vertices nearest the same samples (the call "
+             "alone). Interleaved in one process per size; medians; ms. Goals: a structural edit "
+             "on ICT ≤ 50 ms and faster than igl.harmonic; at 400k ≤ 3 s; bind + factorize + "
+             f"4 maps at 400k ≤ 4 s. {m['cpu_count']} cores, shared; `python -m "
+             "benchmarks.structural --sizes ict,100000,400000`.", "",
+             "| mesh | points | samples | rounds | edit | ours | full rebind | igl.harmonic "
+             "| rebind / ours | igl / ours |",
+             "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+    for r in results:
+        for name, t in r["times"].items():
+            lines.append(f"| {r['label']} | {r['points']:,} | {r['samples']:,} | {r['rounds']} | "
+                         f"{name} | {_ms(t['edit'])} | {_ms(t['rebind'])} | {_ms(t['igl.harmonic'])} | "
+                         f"{t['rebind'] / t['edit']:.1f}× | {t['igl.harmonic'] / t['edit']:.2f}× |")
+    lines += ["", "Symbolic analyses per binding over all its edits, and the fill-reducing "
+              "orderings (PARDISO, one thread; analysis once per mesh, numeric factorization per "
+              "edit; ms):", "",
+              "| mesh | backend | analyses / factorizations | AMD analyse | AMD factorize | AMD fill "
+              "| METIS analyse | METIS factorize | METIS fill |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        o = r.get("orderings", {})
+        cells = [f"{_ms(o[k]['analyze'])} | {_ms(o[k]['factorize'])} | {o[k]['fill']:,}"
+                 if k in o else "— | — | —" for k in ("amd", "metis")]
+        lines.append(f"| {r['label']} | {r['backend']} ({r['ordering']}) | "
+                     f"{r['analyses_after']} / {r['factorizations']} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", default="ict", help="'ict' (default) or points of the built-in face")
-    print(json.dumps(measure(ap.parse_args(argv).size), indent=1))
+    ap.add_argument("--sizes", help="comma-separated sizes, each in a fresh process; writes the results")
+    args = ap.parse_args(argv)
+    if not args.sizes:
+        print(json.dumps(measure(args.size), indent=1))
+        return 0
+    results = []
+    for size in args.sizes.split(","):
+        proc = subprocess.run([sys.executable, "-m", "benchmarks.structural", "--size", size],
+                              cwd=ROOT, stdout=subprocess.PIPE, text=True, check=True)
+        results.append(json.loads(proc.stdout))
+    from facerig.io import atomic_write
+    with atomic_write(RESULTS / "structural.json", "w") as f:
+        f.write(json.dumps(results, indent=1))
+    text = markdown(results)
+    with atomic_write(RESULTS / "structural.md", "w") as f:
+        f.write(text)
+    print(text)
     return 0
 
 

@@ -104,6 +104,7 @@ def _check_rhs(rhs, n: int) -> np.ndarray:
 
 _MKL = None
 _MKL_DOMAIN_PARDISO = 4
+_MKL_CBWR_AUTO, _MKL_CBWR_STRICT = 2, 0x10000
 
 
 def _mkl():
@@ -118,6 +119,9 @@ def _mkl():
                                     ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, ctypes.c_void_p, P(i32)]
             lib.pardiso.restype = None
+            # Bit-identical results whatever the arrays' alignment (MKL picks
+            # code paths by alignment otherwise): must precede other MKL calls.
+            lib.MKL_CBWR_Set(ctypes.c_int(_MKL_CBWR_AUTO | _MKL_CBWR_STRICT))
             # One thread unless MKL_NUM_THREADS says otherwise: measured on a
             # shared two-core machine, two PARDISO threads were 2-4x slower than
             # one whenever other work held a core (threads spin on each other).

@@ -296,7 +296,7 @@ class FaceRig(Rig):
 
     Build one with :func:`rigs.face.build`. Beyond :class:`facerig.Rig`:
     ``curvenet``, ``mesh``, ``parametrization``, ``set_net_weight``,
-    ``set_remap``, ``transfer``.
+    ``set_remap``, ``edit`` (structural net edits), ``transfer``.
     """
 
     def __init__(self, graph, controls, control_inputs, output, rest_points=None,
