@@ -7,7 +7,9 @@ control change, and the bare parametrization re-solve (``binding.solve`` of
 also as a fraction of ``rigs.face.build``; and per edit, the seconds of each
 node that recomputed (``rig.graph.stats()``).
 
-Run ``python -m benchmarks.edits [--size ict|N]``; prints JSON.
+Run ``python -m benchmarks.edits [--size ict|N]``; prints JSON. Structural
+edits of the net (a point inserted, a curve added) against a full rebind and
+``igl.harmonic`` are in :mod:`benchmarks.structural`.
 """
 
 from __future__ import annotations
