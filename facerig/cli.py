@@ -30,19 +30,46 @@ def export_pose(rig, path: Path, points: np.ndarray) -> None:
         write_mesh(path, rig.mesh, points=points)
 
 
+def demo_face(args):
+    """The demo's mesh, landmarks and look: ICT-FaceKit's head, or the built-in face."""
+    from rigs import default_face, default_landmarks, ict_head
+    face = args.face or ("builtin" if args.points is not None else "ict")
+    if face == "ict":
+        if args.points is not None:
+            raise FacerigError("--points sets the built-in face's resolution; use it with --face builtin")
+        head = ict_head()
+        return face, head.mesh, head.landmarks, (head.face_materials, head.material_names)
+    mesh = default_face(5000 if args.points is None else args.points)
+    return face, mesh, default_landmarks(mesh), (None, None)
+
+
+def mouth_region(rig) -> np.ndarray:
+    """(F,) bool: faces about the mouth (rest), what the demo's close-ups frame."""
+    m, fr = rig.mesh, rig.frame
+    cen = np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
+    loc = fr.to_local(cen)
+    a = fr.half_width
+    return (np.abs(loc[:, 0]) < 1.7 * a) & (loc[:, 1] < 1.0 * a) & (loc[:, 1] > -1.3 * a) & (loc[:, 2] > -0.8 * a)
+
+
+#: Expressions the demo shows in close-up, rest beside them, front and three-quarter.
+CLOSEUPS = ("smile", "ah")
+
+
 def cmd_demo(args) -> int:
-    from rigs import default_face, default_landmarks
     from rigs.face import build
 
-    from .plot import plot_map, plot_maps, plot_poses
+    from .plot import mesh_look, plot_closeup, plot_map, plot_maps, plot_poses
     from .usd import write_animation
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    _progress(f"[1/5] generating the built-in face ({args.points} points)")
-    mesh = default_face(args.points)
+    face = args.face or ("builtin" if args.points is not None else "ict")
+    _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
+              else f"[1/5] generating the built-in face ({args.points or 5000} points)")
+    face, mesh, landmarks, (materials, material_names) = demo_face(args)
     _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
-    rig = build(mesh, default_landmarks(mesh))
+    rig = build(mesh, landmarks)
     names = list(rig.expressions)
     poses, nets = {}, []
     _progress(f"[3/5] posing {len(names)} expressions")
@@ -58,13 +85,22 @@ def cmd_demo(args) -> int:
     for name in names:
         write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
     rig.save(out / "face.rig.json")
-    _progress("[5/5] rendering expressions.png, maps.png and one map_<name>.png per map")
+    shown = [n for n in CLOSEUPS if n in poses]
+    _progress("[5/5] rendering expressions.png, maps.png, one map_<name>.png per map and "
+              + ", ".join(f"closeup_{n}.png" for n in shown))
+    # The rig's mesh keeps the input's faces unless it removed faces spanning a shut mouth;
+    # mesh_look ignores material groups whose count no longer matches.
+    look = mesh_look(rig.mesh, materials, material_names)
     crop = rig.face_region()
-    plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
-    plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    plot_poses(rig.mesh, {n: p for n, p in poses.items() if n != "neutral"}, out / "expressions.png",
+               crop=crop, look=look)
+    plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop, look=look)
     for name, values in maps.items():
         plot_map(rig.mesh, values, out / f"map_{name}.png", curvenet=rig.curvenet, map_name=name,
-                 title=name, crop=crop)
+                 title=name, crop=crop, look=look)
+    mouth = mouth_region(rig)
+    for name in shown:
+        plot_closeup(rig.mesh, poses[name], out / f"closeup_{name}.png", frame=mouth, look=look)
     _progress(f"done in {time.perf_counter() - t0:.1f} s: {out.resolve()}")
     return 0
 
@@ -143,9 +179,13 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="build the rig on the built-in face, pose, export, render")
+    d = sub.add_parser("demo", help="build the rig on ICT-FaceKit's head (or the built-in face), "
+                                    "pose, export, render")
     d.add_argument("--out", default="facerig-demo", help="output folder (default facerig-demo)")
-    d.add_argument("--points", type=int, default=5000, help="resolution of the built-in face")
+    d.add_argument("--face", choices=("ict", "builtin"),
+                   help="ICT-FaceKit's neutral head (default) or the procedural built-in face")
+    d.add_argument("--points", type=int,
+                   help="resolution of the built-in face (default 5000; implies --face builtin)")
     d.set_defaults(run=cmd_demo)
     b = sub.add_parser("build", help="build a rig on a mesh from landmarks")
     b.add_argument("mesh")
