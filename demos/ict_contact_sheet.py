@@ -1,12 +1,14 @@
-"""Build the mouth / lip / jaw rig on the ICT-FaceKit head and render its expression library.
+"""Rig ICT-FaceKit's neutral head (shipped in the package) and make the README's pictures.
 
 Usage::
 
-    python demos/ict_contact_sheet.py [--assets ../shared/assets] [--out ict-demo]
+    python demos/ict_contact_sheet.py [--out docs] [--closeup smile] [--palette]
 
-Writes ``contact_sheet.png`` (every library expression, tinted by distance
-from rest), ``maps.png`` (the four maps with the curvenet) and the rig
-(``ict.rig.json`` + ``.npz``).
+Writes ``contact_sheet_ict.png`` (every library expression beside rest),
+``maps_ict.png`` (the four maps with the curvenet, as the talk's Figure 2),
+``closeup_ict.png`` (one expression beside rest, front and three-quarter
+views) and the rig (``ict.rig.json`` + ``.npz``). ``--palette`` stores the
+PNGs with 256 adaptive colours (about a third of the size; for docs/).
 """
 
 from __future__ import annotations
@@ -18,32 +20,52 @@ from pathlib import Path
 
 import numpy as np
 
-from facerig import read_mesh
-from facerig.plot import plot_maps, plot_poses
+from facerig.cli import mouth_region
+from facerig.io import atomic_path
+from facerig.plot import mesh_look, plot_closeup, plot_maps, plot_poses
+from rigs import ict_head
 from rigs.face import build
+
+
+def to_palette(path: Path) -> None:
+    """Rewrite a PNG with an adaptive 256-colour palette (Pillow, which matplotlib needs anyway), dithered so gradients do not band."""
+    from PIL import Image
+    rgb = Image.open(path).convert("RGB")
+    palette = rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    # Mapping onto the palette applies the dither (choosing the palette does not).
+    img = rgb.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG)
+    with atomic_path(path) as tmp:
+        img.save(tmp, format="PNG", optimize=True)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--assets", default=str(Path(__file__).resolve().parents[2] / "shared" / "assets"))
     p.add_argument("--out", default="ict-demo")
+    p.add_argument("--closeup", default="smile", help="expression shown in close-up (default smile)")
+    p.add_argument("--palette", action="store_true", help="256-colour PNGs (smaller files)")
     args = p.parse_args(argv)
-    folder = Path(args.assets) / "ict_facekit"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    mesh = read_mesh(folder / "generic_neutral_mesh.obj")
-    print(f"read {mesh.n_points} points, {mesh.n_components} parts", file=sys.stderr)
-    rig = build(mesh, folder / "landmarks.json")
+    head = ict_head()
+    print(f"read {head.mesh.n_points} points, {head.mesh.n_components} parts", file=sys.stderr)
+    rig = build(head.mesh, head.landmarks)
     print(f"rig built in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
-    poses = {}
-    for name in rig.expressions:
-        poses[name] = np.array(rig.pose_expression(name))
-        print(f"  posed {name}", file=sys.stderr)
+    if args.closeup not in rig.expressions:
+        p.error(f"unknown expression {args.closeup!r}; expressions: {', '.join(rig.expressions)}")
+    poses = {name: np.array(rig.pose_expression(name)) for name in rig.expressions if name != "neutral"}
+    look = mesh_look(rig.mesh, head.face_materials, head.material_names)
     crop = rig.face_region()
-    plot_poses(rig.mesh, poses, out / "contact_sheet.png", crop=crop, columns=5)
-    plot_maps(rig.mesh, dict(rig.parametrization), out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    written = [out / "contact_sheet_ict.png", out / "maps_ict.png", out / "closeup_ict.png"]
+    plot_poses(rig.mesh, poses, written[0], crop=crop, look=look)
+    plot_maps(rig.mesh, dict(rig.parametrization), written[1], curvenet=rig.curvenet, crop=crop, look=look)
+    plot_closeup(rig.mesh, poses[args.closeup], written[2], frame=mouth_region(rig), look=look, size=320)
+    if args.palette:
+        for path in written:
+            to_palette(path)
     rig.save(out / "ict.rig.json")
+    for path in written:
+        print(f"  {path.name}: {path.stat().st_size / 1024:.0f} KB", file=sys.stderr)
     print(f"wrote {out.resolve()} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
 

@@ -321,7 +321,8 @@ def sphere_directions(n: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def ambient_occlusion(points, triangles, normals=None, directions=48, resolution=256) -> np.ndarray:
+def ambient_occlusion(points, triangles, normals=None, directions=48, resolution=256,
+                      smooth=2) -> np.ndarray:
     """Per-point ambient light reaching the surface, in [0, 1], from depth maps.
 
     For each of ``directions`` directions over the sphere the mesh is
@@ -339,6 +340,8 @@ def ambient_occlusion(points, triangles, normals=None, directions=48, resolution
         Unit normals (from :func:`vertex_normals` by default).
     directions : int
     resolution : int
+    smooth : int
+        Passes of averaging with mesh neighbours afterwards.
 
     Returns
     -------
@@ -370,7 +373,19 @@ def ambient_occlusion(points, triangles, normals=None, directions=48, resolution
         cos = np.clip(N @ d, 0.0, None)
         total += cos
         seen += cos * (h >= top - bias)
-    return np.divide(seen, total, out=np.ones(len(P)), where=total > 0)
+    ao = np.divide(seen, total, out=np.ones(len(P)), where=total > 0)
+    # Each direction's test is all or nothing, so neighbouring points can differ by a
+    # direction's weight; a few passes of neighbour averaging take out that speckle.
+    if smooth:
+        import scipy.sparse as sp
+        e = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
+        A = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                          shape=(len(P), len(P))).tocsr()
+        A.data[:] = 1.0
+        deg = np.asarray(A.sum(axis=1)).ravel()
+        for _ in range(smooth):
+            ao = np.where(deg > 0, 0.5 * ao + 0.5 * (A @ ao) / np.maximum(deg, 1), ao)
+    return ao
 
 
 @dataclass(frozen=True)

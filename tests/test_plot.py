@@ -149,12 +149,21 @@ def test_ambient_occlusion_open_outside_dark_inside():
     # Analytically 1 on a sphere's outside and 0 on its inside; the depth maps'
     # tolerance near the silhouette leaves a little light inside, less with resolution.
     P, T = uv_sphere(16, 32)
-    outside = ambient_occlusion(P, T, directions=32, resolution=64)
+    outside = ambient_occlusion(P, T, directions=32, resolution=64, smooth=0)
     assert outside.min() > 0.97
-    coarse = ambient_occlusion(P, T[:, ::-1], directions=48, resolution=64)
-    fine = ambient_occlusion(P, T[:, ::-1], directions=48, resolution=128)
+    coarse = ambient_occlusion(P, T[:, ::-1], directions=48, resolution=64, smooth=0)
+    fine = ambient_occlusion(P, T[:, ::-1], directions=48, resolution=128, smooth=0)
     assert fine.mean() < 0.1 and fine.max() < 0.2
     assert fine.mean() < coarse.mean()
+
+
+def test_ambient_occlusion_smoothing_takes_out_speckle_not_level():
+    P, T = uv_sphere(24, 48)
+    raw = ambient_occlusion(P, T[:, ::-1], directions=24, resolution=64, smooth=0)
+    smooth = ambient_occlusion(P, T[:, ::-1], directions=24, resolution=64, smooth=3)
+    assert smooth.std() < 0.8 * raw.std()
+    assert abs(smooth.mean() - raw.mean()) < 0.02
+    assert np.allclose(ambient_occlusion(P, T, directions=24, resolution=64, smooth=3), 1.0, atol=0.03)
 
 
 def test_ambient_occlusion_darkens_a_pit():
@@ -173,7 +182,7 @@ def test_ambient_occlusion_darkens_a_pit():
     N = np.zeros_like(P)
     N[:12] = (0, 1, 0)        # the top and the well's bottom face up
     N[12:] = (0, -1, 0)
-    ao = ambient_occlusion(P, T, normals=N, directions=96, resolution=128)
+    ao = ambient_occlusion(P, T, normals=N, directions=96, resolution=128, smooth=0)
     assert ao[:4].min() > 0.95
     assert ao[8:12].max() < 0.15
 
