@@ -30,13 +30,18 @@ def export_pose(rig, path: Path, points: np.ndarray) -> None:
         write_mesh(path, rig.mesh, points=points)
 
 
+def _demo_face_name(args) -> str:
+    face = args.face or ("builtin" if args.points is not None else "ict")
+    if face == "ict" and args.points is not None:
+        raise FacerigError("--points sets the built-in face's resolution; use it with --face builtin")
+    return face
+
+
 def demo_face(args):
     """The demo's mesh, landmarks and look: ICT-FaceKit's head, or the built-in face."""
     from rigs import default_face, default_landmarks, ict_head
-    face = args.face or ("builtin" if args.points is not None else "ict")
+    face = _demo_face_name(args)
     if face == "ict":
-        if args.points is not None:
-            raise FacerigError("--points sets the built-in face's resolution; use it with --face builtin")
         head = ict_head()
         return face, head.mesh, head.landmarks, (head.face_materials, head.material_names)
     mesh = default_face(5000 if args.points is None else args.points)
@@ -64,7 +69,7 @@ def cmd_demo(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    face = args.face or ("builtin" if args.points is not None else "ict")
+    face = _demo_face_name(args)
     _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
               else f"[1/5] generating the built-in face ({args.points or 5000} points)")
     face, mesh, landmarks, (materials, material_names) = demo_face(args)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from facerig.errors import MeshError
 from facerig.io import read_json, read_mesh
 from facerig.mesh import PolyMesh
 
@@ -128,7 +129,7 @@ def ict_head() -> Head:
         mesh = read_mesh(path)
     face_materials, names = obj_face_materials(data)
     if len(face_materials) != mesh.n_faces:
-        raise ValueError(f"{OBJ_GZ}: {len(face_materials)} faces under usemtl groups, "
+        raise MeshError(f"{OBJ_GZ}: {len(face_materials)} faces under usemtl groups, "
                          f"but the mesh has {mesh.n_faces}")
     landmarks = read_json(LANDMARKS)["landmarks"]
     return Head(mesh, {k: [float(x) for x in v] for k, v in landmarks.items()},

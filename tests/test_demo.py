@@ -117,3 +117,36 @@ def test_closeup_smile_differs_from_rest_at_the_corners(demo, rig):
     assert np.linalg.norm(moved - corners, axis=1).min() > 2.0
     # Far from the mouth (the top border, under the nose) it changes much less.
     assert diff[: size // 12].mean() < 0.5 * min(window(diff, c, r).mean() for c in corners)
+
+
+def test_points_belong_to_the_builtin_face():
+    r = subprocess.run([sys.executable, "-m", "facerig", "demo", "--face", "ict", "--points", "900"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1
+    assert r.stderr.strip().count("\n") == 0 and "--face builtin" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_ict_head_is_the_original_obj_with_its_groups():
+    from rigs.ict import LICENSE, ict_head, ict_obj_bytes, obj_face_materials
+    data = ict_obj_bytes()
+    assert b"Permission is hereby granted" in data[:3000]
+    assert "Permission is hereby granted" in LICENSE.read_text()
+    head = ict_head()
+    fm, names = obj_face_materials(data)
+    assert names[1:4] == ("M_Face", "M_BackHead", "M_GumsTongue")
+    assert np.array_equal(head.face_materials, fm) and len(fm) == head.mesh.n_faces
+    # Teeth faces are where the teeth are: inside the mouth, behind the lips.
+    teeth = np.repeat(fm == names.index("M_Teeth"), head.mesh.face_counts)
+    y = head.mesh.points[head.mesh.face_indices[teeth], 1]
+    assert -6.5 < y.min() and y.max() < 0.0
+    assert set(head.landmarks) >= {"mouth_corner_l", "mouth_corner_r", "chin", "nose_tip"}
+
+
+def test_shipped_head_matches_the_asset_byte_for_byte():
+    from conftest import asset
+
+    from rigs.ict import LANDMARKS, ict_obj_bytes
+    assert ict_obj_bytes() == asset("ict_facekit", "generic_neutral_mesh.obj").read_bytes()
+    import json
+    shipped = json.loads(LANDMARKS.read_text())["landmarks"]
+    assert shipped == json.loads(asset("ict_facekit", "landmarks.json").read_text())["landmarks"]
