@@ -117,3 +117,19 @@ def test_bad_corrective_input(face):
         face.add_corrective("smile_l", face.mesh.points, 2.0)
     with pytest.raises(RigError, match="sculpt"):
         face.add_corrective("smile_l", face.mesh.points[:-1])
+
+
+def test_corrective_survives_a_structural_edit(face):
+    sculpt = _sculpt(face)
+    face.add_corrective("smile_l", sculpt, 1.0)
+    face.pose(smile_l=1.0)
+    before = np.array(face.net_points())
+    spoke = face.curvenet.curve("spoke0").points
+    with face.edit() as net:
+        new = net.insert_point("spoke0", 1, position=net.rest_positions[spoke[:2]].mean(0))
+    face.pose(smile_l=1.0)
+    after = face.net_points()
+    assert after.shape[0] == before.shape[0] + 1 and np.isfinite(after).all()
+    assert new == len(before)
+    # Every old point keeps its corrected pose, up to how its frame changed with a new neighbour.
+    assert np.linalg.norm(np.delete(after, new, axis=0) - before, axis=1).max() < 0.05 * face.frame.half_width

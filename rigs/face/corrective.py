@@ -191,6 +191,24 @@ class NetCorrective(Node):
             for value, off in ks:
                 self.set_key(control, value, off)
 
+    def rebase(self, rest: np.ndarray) -> None:
+        """Take the net's new rest points after a structural edit (points added at the end).
+
+        Keys keep their offsets for the points that were there; new points get none.
+
+        Raises
+        ------
+        RigError
+            If the edit removed points (keys cannot tell which).
+        """
+        rest = np.asarray(rest, float)
+        old = len(self.frames.rest)
+        if len(rest) < old:
+            raise RigError(f"corrective: the net lost points ({old} → {len(rest)}); its keys no longer fit")
+        self.frames = NetFrames(rest)
+        pad = np.zeros((len(rest) - old, 3))
+        self.keys = {c: [(v, np.vstack([off, pad])) for v, off in ks] for c, ks in self.keys.items()}
+
     def set_key(self, control: str, value: float, offsets: np.ndarray) -> None:
         """Add or replace the key of ``control`` at ``value`` (local offsets, half widths)."""
         if control not in self.inputs or control in ("posed", "revision"):
