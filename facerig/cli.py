@@ -38,14 +38,14 @@ def _demo_face_name(args) -> str:
 
 
 def demo_face(args):
-    """The demo's mesh, landmarks and look: ICT-FaceKit's head, or the built-in face."""
+    """The demo's mesh, landmarks and material groups: ICT-FaceKit's head, or the built-in face
+    (which has no groups)."""
     from rigs import default_face, default_landmarks, ict_head
-    face = _demo_face_name(args)
-    if face == "ict":
+    if _demo_face_name(args) == "ict":
         head = ict_head()
-        return face, head.mesh, head.landmarks, (head.face_materials, head.material_names)
+        return head.mesh, head.landmarks, (head.face_materials, head.material_names)
     mesh = default_face(5000 if args.points is None else args.points)
-    return face, mesh, default_landmarks(mesh), (None, None)
+    return mesh, default_landmarks(mesh), (None, None)
 
 
 def mouth_region(rig) -> np.ndarray:
@@ -66,13 +66,13 @@ def cmd_demo(args) -> int:
 
     from .plot import mesh_look, plot_closeup, plot_map, plot_maps, plot_poses
     from .usd import write_animation
+    face = _demo_face_name(args)     # refuse bad options before anything is written
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    face = _demo_face_name(args)
     _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
               else f"[1/5] generating the built-in face ({args.points or 5000} points)")
-    face, mesh, landmarks, (materials, material_names) = demo_face(args)
+    mesh, landmarks, (materials, material_names) = demo_face(args)
     _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
     rig = build(mesh, landmarks)
     names = list(rig.expressions)

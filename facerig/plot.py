@@ -417,11 +417,10 @@ def plot_maps(mesh: PolyMesh, maps: dict, path, curvenet=None, view="front", cro
     names = list(maps)
     rows = 2 if curvenet is not None else 1
     fig, axes = _grid(rows, len(names), size, size)
+    look = look or mesh_look(mesh)
     base = None
     if curvenet is not None:
-        base = render_mesh(mesh, view=view, width=size, height=size, frame=crop,
-                           look=look or mesh_look(mesh), flat=True)
-    look = look or mesh_look(mesh)
+        base = render_mesh(mesh, view=view, width=size, height=size, frame=crop, look=look, flat=True)
     for k, name in enumerate(names):
         vals = np.asarray(maps[name])
         lo, hi = float(vals.min()), float(vals.max())

@@ -119,10 +119,11 @@ def test_closeup_smile_differs_from_rest_at_the_corners(demo, rig):
     assert diff[: size // 12].mean() < 0.5 * min(window(diff, c, r).mean() for c in corners)
 
 
-def test_points_belong_to_the_builtin_face():
-    r = subprocess.run([sys.executable, "-m", "facerig", "demo", "--face", "ict", "--points", "900"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 1
+def test_points_belong_to_the_builtin_face(tmp_path):
+    out = tmp_path / "never"
+    r = subprocess.run([sys.executable, "-m", "facerig", "demo", "--face", "ict", "--points", "900",
+                        "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and not out.exists()
     assert r.stderr.strip().count("\n") == 0 and "--face builtin" in r.stderr and "Traceback" not in r.stderr
 
 
