@@ -47,12 +47,14 @@ HIDDEN_MATERIALS = ("lacrimal", "eyeblend", "occlusion", "cornea", "lash")
 @dataclass(frozen=True)
 class Look:
     """What to draw of a mesh and in which colours: its triangles (hidden groups left out),
-    their source faces, sRGB albedo and specular strength per triangle."""
+    their source faces, sRGB albedo and specular strength per triangle, and which are
+    skin (where weight maps are shown; teeth, eyes and the like keep their colours)."""
 
     triangles: np.ndarray
     tri_face: np.ndarray
     albedo: np.ndarray
     specular: np.ndarray
+    skin: np.ndarray
 
 
 def mesh_look(mesh: PolyMesh, face_materials=None, material_names=None, mask=None) -> Look:
@@ -86,24 +88,26 @@ def mesh_look(mesh: PolyMesh, face_materials=None, material_names=None, mask=Non
         colour = np.tile(SKIN, (len(names), 1))
         spec = np.full(len(names), 0.12)
         hidden = np.zeros(len(names), bool)
+        skin = np.ones(len(names), bool)
         for k, name in enumerate(names):
             hidden[k] = any(h in name for h in HIDDEN_MATERIALS)
             for keys, rgb, s in MATERIALS:
                 if any(key in name for key in keys):
-                    colour[k], spec[k] = rgb, s
+                    colour[k], spec[k], skin[k] = rgb, s, False
                     break
         fm = np.asarray(face_materials, np.int64)
-        face_colour, face_spec = colour[fm], spec[fm]
+        face_colour, face_spec, face_skin = colour[fm], spec[fm], skin[fm]
         hide = hidden[fm]
         _open_eyes(mesh, fm, names, face_colour, hide)
         keep &= ~hide[tri_face]
     else:
         comp = mesh.face_components
         skin = np.argmax(np.bincount(comp)) if len(comp) else 0
-        face_colour = np.where((comp == skin)[:, None], SKIN, OTHER_PART)
-        face_spec = np.where(comp == skin, 0.12, 0.3)
+        face_skin = comp == skin
+        face_colour = np.where(face_skin[:, None], SKIN, OTHER_PART)
+        face_spec = np.where(face_skin, 0.12, 0.3)
     tri, tri_face = tri[keep], tri_face[keep]
-    return Look(tri, tri_face, face_colour[tri_face], face_spec[tri_face])
+    return Look(tri, tri_face, face_colour[tri_face], face_spec[tri_face], face_skin[tri_face])
 
 
 #: Half-angles (degrees, from the eyeball's centre) of the iris and the pupil.
@@ -180,7 +184,8 @@ def render_mesh(mesh: PolyMesh, points=None, camera: Camera | None = None, view=
     look : Look, optional
         Triangles and colours (:func:`mesh_look`; parts coloured by default).
     vertex_values, face_values : array, optional
-        Scalars coloured through ``cmap`` (over ``vmin``–``vmax``) instead of the look's colours.
+        Scalars coloured through ``cmap`` (over ``vmin``–``vmax``) on the look's skin
+        triangles instead of its colours.
     frame : (F,) bool, optional
         Faces the default camera frames.
     occlusion : bool
@@ -210,11 +215,12 @@ def render_mesh(mesh: PolyMesh, points=None, camera: Camera | None = None, view=
         lo = float(np.nanmin(vals)) if vmin is None else vmin
         hi = float(np.nanmax(vals)) if vmax is None else vmax
         rgb = cmap(np.clip((vals - lo) / max(hi - lo, 1e-300), 0, 1))[:, :3]
-        if vertex_values is not None:
-            kw["vertex_albedo"] = rgb
-        else:
-            kw["albedo"] = rgb[look.tri_face]
-        kw["specular"] = np.full(len(look.triangles), 0.05)
+        # Values colour the skin; teeth, eyes and other parts keep the look's colours.
+        corner = np.repeat(look.albedo[:, None, :], 3, axis=1)
+        sk = look.skin
+        corner[sk] = rgb[look.triangles[sk]] if vertex_values is not None else rgb[look.tri_face[sk], None, :]
+        kw["corner_albedo"] = corner
+        kw["specular"] = np.where(sk, 0.05, look.specular)
     else:
         kw["albedo"] = look.albedo
         kw["specular"] = look.specular

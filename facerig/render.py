@@ -490,8 +490,8 @@ class Image:
         return out
 
 
-def render(points, triangles, camera: Camera, albedo=None, vertex_albedo=None, ao=None,
-           specular=None, lights=KEY_FILL, ambient=0.30, shininess=40.0, supersample=3,
+def render(points, triangles, camera: Camera, albedo=None, vertex_albedo=None, corner_albedo=None,
+           ao=None, specular=None, lights=KEY_FILL, ambient=0.30, shininess=40.0, supersample=3,
            background=(1.0, 1.0, 1.0)) -> Image:
     """Shade a triangle mesh: depth buffer, smooth normals, key + fill light, ambient occlusion.
 
@@ -504,6 +504,8 @@ def render(points, triangles, camera: Camera, albedo=None, vertex_albedo=None, a
         sRGB colour per triangle (light grey by default).
     vertex_albedo : (N, 3) array, optional
         sRGB colour per point, interpolated over the triangles (overrides ``albedo``).
+    corner_albedo : (T, 3, 3) array, optional
+        sRGB colour per triangle corner, interpolated (overrides both).
     ao : (N,) array, optional
         Ambient occlusion per point (:func:`ambient_occlusion`); 1 by default.
         It scales the ambient and the direct light (a stand-in for shadows).
@@ -534,7 +536,9 @@ def render(points, triangles, camera: Camera, albedo=None, vertex_albedo=None, a
     cam = camera.scaled(s)
     tid, bary, depth = rasterize(P, T, cam)
     # Colours per triangle corner, in linear light, so one kernel serves both kinds.
-    if vertex_albedo is not None:
+    if corner_albedo is not None:
+        corner = srgb_to_linear(np.clip(np.asarray(corner_albedo, float), 0, 1))
+    elif vertex_albedo is not None:
         corner = srgb_to_linear(np.clip(np.asarray(vertex_albedo, float), 0, 1))[T]
     elif albedo is not None:
         corner = np.repeat(srgb_to_linear(np.asarray(albedo, float))[:, None, :], 3, axis=1)

@@ -212,6 +212,22 @@ def test_mesh_look_colours_material_groups_and_hides_see_through_layers():
     skin = look.albedo[look.tri_face == 0][0]
     other = look.albedo[look.tri_face == 1][0]
     assert not np.allclose(skin, other)
+    assert look.skin[look.tri_face == 0].all() and not look.skin[look.tri_face == 1].any()
+
+
+def test_map_values_colour_the_skin_and_leave_other_parts_alone():
+    from facerig.plot import OTHER_PART
+    # A big square (skin) and a small one beside it (another part), flat and facing the camera.
+    P = np.array([[0, 0, 0], [4, 0, 0], [4, 4, 0], [0, 4, 0], [5, 0, 0], [6, 0, 0], [6, 1, 0], [5, 1, 0.0]])
+    m = PolyMesh(P, [4, 4], [0, 1, 2, 3, 4, 5, 6, 7])
+    cam = Camera.fit(P, "front", 60, 60, fov=2.0, margin=0.0)
+    img = render_mesh(m, camera=cam, vertex_values=np.ones(8), vmin=0, vmax=1, occlusion=False, supersample=1)
+    xy, _ = cam.project([[2, 2, 0], [5.5, 0.5, 0]])
+    skin_px = img.rgb[int(xy[0, 1]), int(xy[0, 0])]
+    other_px = img.rgb[int(xy[1, 1]), int(xy[1, 0])]
+    assert skin_px[0] > 2 * skin_px[1]                     # the map's top colour: red
+    hue = np.asarray(OTHER_PART) / max(OTHER_PART)
+    assert np.allclose(other_px / other_px.max(), hue, atol=0.03)   # the part's own colour, shaded
 
 
 def test_render_mesh_fills_the_frame_and_is_deterministic():
