@@ -31,7 +31,7 @@ def to_palette(path: Path) -> None:
     """Rewrite a PNG with an adaptive 256-colour palette (Pillow, which matplotlib needs anyway), dithered so gradients do not band."""
     from PIL import Image
     rgb = Image.open(path).convert("RGB")
-    palette = rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    palette = rgb.quantize(colors=256, method=Image.Quantize.FASTOCTREE)
     # Mapping onto the palette applies the dither (choosing the palette does not).
     img = rgb.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG)
     with atomic_path(path) as tmp:
