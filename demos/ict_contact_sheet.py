@@ -4,10 +4,11 @@ Usage::
 
     python demos/ict_contact_sheet.py [--out docs] [--closeup smile] [--palette] [--assets ../shared/assets]
 
-Writes ``contact_sheet_ict.png`` (every library expression; then, where
-ICT's four artist sculpts are found under ``--assets``, each sculpt beside
-the rig's ARKit shape of the same name — its controls at 1, alone, as the
-sculpt is — at the same view),
+Writes ``contact_sheet_ict.png`` (every library expression beside rest),
+``sculpts_ict.png`` (where ICT's four artist sculpts are found under
+``--assets``: rest, the library, then each sculpt beside the rig's ARKit
+shape of the same name — its controls at 1, alone, as the sculpt is — at
+the same view),
 ``maps_ict.png`` (the four maps with the curvenet, as the talk's Figure 2),
 ``closeup_ict.png`` (one expression beside rest, front and three-quarter
 views) and the rig (``ict.rig.json`` + ``.npz``). ``--palette`` stores the
@@ -38,7 +39,7 @@ def to_palette(path: Path) -> None:
     """Rewrite a PNG with an adaptive 256-colour palette (Pillow, which matplotlib needs anyway), dithered so gradients do not band."""
     from PIL import Image
     rgb = Image.open(path).convert("RGB")
-    palette = rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    palette = rgb.quantize(colors=256, method=Image.Quantize.FASTOCTREE)
     # Mapping onto the palette applies the dither (choosing the palette does not).
     img = rgb.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG)
     with atomic_path(path) as tmp:
@@ -70,17 +71,16 @@ def main(argv=None) -> int:
         if sculpt.exists():
             sculpted[f"{name} (ICT sculpt)"] = read_mesh(sculpt).points
             sculpted[f"{name} (rig)"] = np.array(rig.pose(**ARKIT[name]))
-    if sculpted:
-        # Each sculpt beside the rig's shape of its name is the comparison: one
-        # rest panel leads the sheet instead of one beside every pose.
-        poses = {"rest": np.array(rig.mesh.points), **poses, **sculpted}
     look = mesh_look(rig.mesh, head.face_materials, head.material_names)
     crop = rig.face_region()
     written = [out / "contact_sheet_ict.png", out / "maps_ict.png", out / "closeup_ict.png"]
+    plot_poses(rig.mesh, poses, written[0], crop=crop, look=look)
     if sculpted:
-        plot_poses(rig.mesh, poses, written[0], crop=crop, look=look, rest_beside=False, columns=7)
-    else:
-        plot_poses(rig.mesh, poses, written[0], crop=crop, look=look)
+        # Each sculpt beside the rig's shape of its name is the comparison: one
+        # rest panel leads the sheet instead of one beside every pose.
+        written.append(out / "sculpts_ict.png")
+        plot_poses(rig.mesh, {"rest": np.array(rig.mesh.points), **poses, **sculpted}, written[-1],
+                   crop=crop, look=look, rest_beside=False, columns=7)
     plot_maps(rig.mesh, dict(rig.parametrization), written[1], curvenet=rig.curvenet, crop=crop, look=look)
     plot_closeup(rig.mesh, poses[args.closeup], written[2], frame=mouth_region(rig), look=look, size=320)
     if args.palette:
