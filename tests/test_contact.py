@@ -170,15 +170,16 @@ def test_lip_flags_bad_seams():
 
 
 def test_face_rig_contact_separates_lips_driven_into_each_other():
-    # On the built-in face, a funnel with the jaw closed drives lip skin into
-    # lip skin (26 faces cross); the contact node (the rig's output) removes it.
+    # On the built-in face, sealing the lips (mouth_close) a little with the jaw
+    # closed drives lip skin into lip skin (about 60 faces cross); the contact
+    # node removes it.
     from rigs import default_face, default_landmarks
     from rigs.face import build
     mesh = default_face(3000)
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
     skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
-    rig.pose(funnel=1.0)
+    rig.pose(mouth_close=0.2)
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
     assert before > 20 and after < 0.5 * before
