@@ -233,7 +233,7 @@ def test_compiled_rays_match_libigl_trees(lips):
     face = default_face(3000)
     rig = build(face, default_landmarks(face), untangle=False)
     c = rig.graph.nodes["contact"].contact
-    for pose in ({"funnel": 1.0}, {"funnel": 0.8, "jaw_side": 0.5}, {"funnel": 1.0, "smile_l": 0.6}):
+    for pose in ({"mouth_close": 0.2}, {"mouth_close": 0.15, "jaw_side": 0.5}, {"mouth_close": 0.2, "smile_l": 0.6}):
         rig.pose(**pose)
         cases.append((c, rig.graph.get("out.points"), rig.frame.half_width))
     moved = 0
