@@ -14,9 +14,16 @@ from .mesh import PolyMesh
 from .parametrize import Parametrization, parametrize
 from .remap import RemapNode, RemapSpline  # imported for its "spline" port type and "Remap" node
 from .rig import Control, Rig
-from . import plot
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # facerig.plot pulls in matplotlib (half a second): loaded on first use, not with the package.
+    if name == "plot":
+        import importlib
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "PolyMesh", "read_mesh", "write_mesh", "polygon_laplacian",
