@@ -24,7 +24,7 @@ from facerig.io import write_mesh
 from facerig.rig import Control, Rig
 from facerig.usd import write_animation
 
-from conftest import grid_mesh
+from tests.conftest import grid_mesh
 
 MESH = grid_mesh(4, 3, "mixed")
 FORMATS = [".obj", ".ply", ".off", ".usda", ".usdc", ".usd"]

@@ -28,7 +28,7 @@ from facerig.laplacian import polygon_laplacian
 from facerig.mesh import PolyMesh
 from facerig.rig import Control, Rig
 
-from conftest import grid_mesh
+from tests.conftest import grid_mesh
 
 
 def net_on(mesh: PolyMesh, positions=((0.2, 0.2, 0), (0.5, 0.6, 0), (0.8, 0.3, 0))) -> Curvenet:

@@ -144,7 +144,7 @@ def test_ict_head_is_the_original_obj_with_its_groups():
 
 
 def test_shipped_head_matches_the_asset_byte_for_byte():
-    from conftest import asset
+    from tests.conftest import asset
 
     from rigs.ict import LANDMARKS, ict_obj_bytes
     assert ict_obj_bytes() == asset("ict_facekit", "generic_neutral_mesh.obj").read_bytes()

@@ -38,7 +38,7 @@ def maps_and_files_digest() -> str:
     from facerig.io import write_mesh
     from facerig.usd import write_animation
 
-    from conftest import grid_mesh
+    from tests.conftest import grid_mesh
 
     flat = grid_mesh(14, 12, "mixed", jitter=0.3, seed=4)
     p = flat.points.copy()

@@ -31,7 +31,7 @@ from facerig.curvenet import Curvenet
 from facerig.mesh import PolyMesh
 from facerig.raster import rasterize
 
-from conftest import grid_mesh
+from tests.conftest import grid_mesh
 
 #: Largest overshoot allowed, as a fraction of the hand-set values' range.
 OVERSHOOT = 0.30
