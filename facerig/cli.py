@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, view, info.
+"""The ``facerig`` command: demo, build, pose, fit, view, batch, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -7,6 +7,7 @@ the traceback).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,24 +26,60 @@ def export_pose(rig, path: Path, points: np.ndarray) -> None:
     from .io import write_mesh
     from .usd import write_animation
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
-        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization))
+        # The input stage's units and up axis, kept by build (older rigs: cm, Y up).
+        meta = rig.metadata
+        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization),
+                        meters_per_unit=float(meta.get("meters_per_unit") or 0.01),
+                        up_axis=meta.get("up_axis") or "Y")
     else:
         write_mesh(path, rig.mesh, points=points)
 
 
+def _demo_face_name(args) -> str:
+    face = args.face or ("builtin" if args.points is not None else "ict")
+    if face == "ict" and args.points is not None:
+        raise FacerigError("--points sets the built-in face's resolution; use it with --face builtin")
+    return face
+
+
+def demo_face(args):
+    """The demo's mesh, landmarks and material groups: ICT-FaceKit's head, or the built-in face
+    (which has no groups)."""
+    from rigs import default_face, default_landmarks, ict_head
+    if _demo_face_name(args) == "ict":
+        head = ict_head()
+        return head.mesh, head.landmarks, (head.face_materials, head.material_names)
+    mesh = default_face(5000 if args.points is None else args.points)
+    return mesh, default_landmarks(mesh), (None, None)
+
+
+def mouth_region(rig) -> np.ndarray:
+    """(F,) bool: faces about the mouth (rest), what the demo's close-ups frame."""
+    m, fr = rig.mesh, rig.frame
+    cen = np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
+    loc = fr.to_local(cen)
+    a = fr.half_width
+    return (np.abs(loc[:, 0]) < 1.7 * a) & (loc[:, 1] < 1.0 * a) & (loc[:, 1] > -1.3 * a) & (loc[:, 2] > -0.8 * a)
+
+
+#: Expressions the demo shows in close-up, rest beside them, front and three-quarter.
+CLOSEUPS = ("smile", "ah")
+
+
 def cmd_demo(args) -> int:
-    from rigs import default_face, default_landmarks
     from rigs.face import build
 
-    from .plot import plot_map, plot_maps, plot_poses
+    from .plot import mesh_look, plot_closeup, plot_map, plot_maps, plot_poses
     from .usd import write_animation
+    face = _demo_face_name(args)     # refuse bad options before anything is written
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    _progress(f"[1/5] generating the built-in face ({args.points} points)")
-    mesh = default_face(args.points)
+    _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
+              else f"[1/5] generating the built-in face ({args.points or 5000} points)")
+    mesh, landmarks, (materials, material_names) = demo_face(args)
     _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
-    rig = build(mesh, default_landmarks(mesh))
+    rig = build(mesh, landmarks)
     names = list(rig.expressions)
     poses, nets = {}, []
     _progress(f"[3/5] posing {len(names)} expressions")
@@ -58,24 +95,97 @@ def cmd_demo(args) -> int:
     for name in names:
         write_mesh(out / f"{name}.obj", rig.mesh, points=poses[name])
     rig.save(out / "face.rig.json")
-    _progress("[5/5] rendering expressions.png, maps.png and one map_<name>.png per map")
+    shown = [n for n in CLOSEUPS if n in poses]
+    _progress("[5/5] rendering expressions.png, maps.png, one map_<name>.png per map and "
+              + ", ".join(f"closeup_{n}.png" for n in shown))
+    # The rig's mesh keeps the input's faces unless it removed faces spanning a shut mouth;
+    # mesh_look ignores material groups whose count no longer matches.
+    look = mesh_look(rig.mesh, materials, material_names)
     crop = rig.face_region()
-    plot_poses(rig.mesh, poses, out / "expressions.png", crop=crop, columns=5)
-    plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop)
+    plot_poses(rig.mesh, {n: p for n, p in poses.items() if n != "neutral"}, out / "expressions.png",
+               crop=crop, look=look)
+    plot_maps(rig.mesh, maps, out / "maps.png", curvenet=rig.curvenet, crop=crop, look=look)
     for name, values in maps.items():
         plot_map(rig.mesh, values, out / f"map_{name}.png", curvenet=rig.curvenet, map_name=name,
-                 title=name, crop=crop)
+                 title=name, crop=crop, look=look)
+    mouth = mouth_region(rig)
+    for name in shown:
+        plot_closeup(rig.mesh, poses[name], out / f"closeup_{name}.png", frame=mouth, look=look)
     _progress(f"done in {time.perf_counter() - t0:.1f} s: {out.resolve()}")
     return 0
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def check_targets(targets, inputs, force: bool = False) -> None:
+    """Refuse to write over an input, a non-file, or (without `force`) a read-only file.
+
+    Parameters
+    ----------
+    targets : list of path
+        Files the command will write.
+    inputs : list of path
+        Files the command reads (a target may not be one of them, by any name).
+    force : bool
+        Replace read-only targets.
+
+    Raises
+    ------
+    FacerigError
+        Naming the target.
+
+    Example
+    -------
+    >>> check_targets([Path("/tmp/new.rig.json")], [Path("/tmp/head.obj")])
+    """
+    for t in map(Path, targets):
+        for i in map(Path, inputs):
+            if _same_file(t, i) or t.resolve() == i.resolve():
+                raise FacerigError(f"{t}: is an input of this command ({i}); refusing to overwrite it")
+        if t.exists() or t.is_symlink():
+            if not t.is_file():
+                raise FacerigError(f"{t}: exists and is not a regular file; refusing to replace it")
+            if not force and not os.access(t, os.W_OK):
+                raise FacerigError(f"{t}: is read-only; refusing to replace it (use --force)")
+
+
+RIG_SUFFIX = ".rig.json"
+
+
+def _units_arg(text: str | None):
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def cmd_build(args) -> int:
     from rigs.face import build
 
     from .io import read_mesh
-    mesh = read_mesh(args.mesh)
+    out = Path(args.out)
+    if not out.name.endswith(RIG_SUFFIX) or out.name == RIG_SUFFIX:
+        raise FacerigError(f"{out}: a rig file name must end with {RIG_SUFFIX} (e.g. head{RIG_SUFFIX})")
+    check_targets([out, Path(f"{out}.npz")], [args.mesh, args.landmarks], args.force)
+    from .io import USD_EXTENSIONS
+    mesh = read_mesh(args.mesh, prim=args.prim)
+    units, up_axis = _units_arg(args.units), None
+    if Path(args.mesh).suffix.lower() in USD_EXTENSIONS:
+        from .usd import stage_info
+        info = stage_info(args.mesh)
+        up_axis = info["up_axis"]
+        if units is None:
+            units = info["meters_per_unit"]
     _progress(f"building the rig on {args.mesh} ({mesh.n_points} points, {mesh.n_faces} faces)")
-    rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle)
+    rig = build(mesh, args.landmarks, contact=not args.no_contact, untangle=not args.no_untangle,
+                units=units, up_axis=up_axis)
     rig.save(args.out)
     _progress(f"wrote {args.out}")
     return 0
@@ -105,6 +215,7 @@ def _check_out_extension(path: Path) -> None:
 def cmd_pose(args) -> int:
     from rigs.face import load
     _check_out_extension(Path(args.out))
+    check_targets([Path(args.out)], [args.rig, f"{args.rig}.npz"], args.force)
     rig = load(args.rig)
     if args.expression:
         if args.expression not in rig.expressions:
@@ -117,6 +228,30 @@ def cmd_pose(args) -> int:
     points = np.array(rig.pose(**values))
     export_pose(rig, Path(args.out), points)
     _progress(f"wrote {args.out}")
+    return 0
+
+
+def cmd_fit(args) -> int:
+    import json
+
+    from rigs.face import load
+
+    from .io import atomic_write, read_mesh
+    rig = load(args.rig)
+    target = read_mesh(args.target)
+    if target.n_points != rig.mesh.n_points:
+        raise FacerigError(f"{args.target}: {target.n_points} points, the rig's mesh has {rig.mesh.n_points}; "
+                           "a fit target needs the rig's connectivity")
+    controls = [c.strip() for c in args.controls.split(",") if c.strip()] if args.controls else None
+    r = rig.fit(target.points, controls=controls)
+    doc = {"format": "facerig.fit", "version": 1, "target": str(args.target), "values": r.values,
+           "residual": r.residual, "start_residual": r.start_residual, "error": r.error,
+           "evaluations": r.evaluations, "seconds": r.seconds}
+    with atomic_write(args.out, "w") as f:
+        json.dump(doc, f, indent=2)
+        f.write("\n")
+    _progress(f"fit {len(r.values)} controls in {r.seconds:.1f} s: residual {r.residual:.4g} "
+              f"(rest {r.start_residual:.4g}), error over moved points {r.error:.3f}; wrote {args.out}")
     return 0
 
 
@@ -174,30 +309,87 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from .batch import dashboard, local_client, print_report, read_jobs, require_distributed, run_batch
+    require_distributed()
+    jobs = read_jobs(args.jobs)
+    if args.workers is not None and args.workers < 1:
+        raise FacerigError(f"--workers must be at least 1, not {args.workers}")
+    if args.chunk is not None and args.chunk < 1:
+        raise FacerigError(f"--chunk must be at least 1, not {args.chunk}")
+    cluster = None
+    if args.scheduler:
+        from distributed import Client
+        try:
+            client = Client(args.scheduler, timeout=args.connect_timeout)
+        except OSError as e:
+            raise FacerigError(f"cannot reach the Dask scheduler at {args.scheduler}: {e}") from None
+    else:
+        client, cluster = local_client(args.workers, args.threads_per_worker)
+    try:
+        link = dashboard(client)
+        if link and not args.quiet:
+            _progress(f"Dask dashboard: {link}")
+        n = len(jobs.characters) * len(jobs.shots)
+
+        def bar(msg: str) -> None:
+            if args.quiet:
+                return
+            if msg.startswith("["):
+                k = int(msg[1:msg.index("/")])
+                width = 24
+                fill = round(width * k / max(n, 1))
+                msg = f"[{'#' * fill}{'.' * (width - fill)}] {msg}"
+            _progress(msg)
+
+        report = run_batch(jobs, args.out, client, chunk=args.chunk, progress=bar)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    print_report(report)
+    return 0 if report.ok else 1
+
+
 def parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="build the rig on the built-in face, pose, export, render")
+    d = sub.add_parser("demo", help="build the rig on ICT-FaceKit's head (or the built-in face), "
+                                    "pose, export, render")
     d.add_argument("--out", default="facerig-demo", help="output folder (default facerig-demo)")
-    d.add_argument("--points", type=int, default=5000, help="resolution of the built-in face")
+    d.add_argument("--face", choices=("ict", "builtin"),
+                   help="ICT-FaceKit's neutral head (default) or the procedural built-in face")
+    d.add_argument("--points", type=int,
+                   help="resolution of the built-in face (default 5000; implies --face builtin)")
     d.set_defaults(run=cmd_demo)
     b = sub.add_parser("build", help="build a rig on a mesh from landmarks")
     b.add_argument("mesh")
     b.add_argument("--landmarks", required=True)
-    b.add_argument("--out", required=True, help="rig file to write (JSON + .npz)")
+    b.add_argument("--out", required=True, help="rig file to write, NAME.rig.json (JSON + .npz)")
     b.add_argument("--no-contact", action="store_true",
                    help="leave out the lip-contact node (faster posing; lips may pass through each other)")
     b.add_argument("--no-untangle", action="store_true",
                    help="leave out the untangle node (faster posing; skin may fold through itself)")
+    b.add_argument("--force", action="store_true", help="replace a read-only rig file")
+    b.add_argument("--units", help="the mesh's units: mm, cm, dm, m, in, ft or metres per unit "
+                   "(default: the landmarks file's units, USD's metersPerUnit, else cm)")
+    b.add_argument("--prim", help="USD only: path of the mesh prim (needed when the stage has several)")
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")
     q.add_argument("--expression")
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
+    q.add_argument("--force", action="store_true", help="replace a read-only output file")
     q.set_defaults(run=cmd_pose)
+    f = sub.add_parser("fit", help="fit a rig's controls to a target mesh of its connectivity")
+    f.add_argument("rig")
+    f.add_argument("--target", required=True, help="OBJ/PLY/USD mesh with the rig's points (a sculpt, a scan)")
+    f.add_argument("--controls", help="comma-separated controls to fit (default: all)")
+    f.add_argument("--out", required=True, help="JSON file for the fitted values and residual")
+    f.set_defaults(run=cmd_fit)
     v = sub.add_parser("view", help="pose a rig in the browser (needs the view extra: viser)")
     v.add_argument("rig", nargs="?", help="rig file (default: the built-in face)")
     v.add_argument("--expression")
@@ -207,6 +399,17 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--export-dir", default="facerig-exports", help="where 'export pose' writes")
     v.add_argument("--no-browser", action="store_true", help="do not open a browser")
     v.set_defaults(run=cmd_view)
+    bt = sub.add_parser("batch", help="export many characters x shots on Dask")
+    bt.add_argument("jobs", help="jobs file (JSON: characters and shots)")
+    bt.add_argument("--out", required=True, help="output folder: <character>/<shot>.usdc")
+    bt.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT); "
+                    "default: a local cluster")
+    bt.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    bt.add_argument("--threads-per-worker", type=int, default=1)
+    bt.add_argument("--chunk", type=int, help="frames per task (default: automatic)")
+    bt.add_argument("--connect-timeout", type=float, default=10.0, help=argparse.SUPPRESS)
+    bt.add_argument("--quiet", action="store_true", help="no progress bar")
+    bt.set_defaults(run=cmd_batch)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)
@@ -222,6 +425,11 @@ def main(argv=None) -> int:
         if args.debug:
             raise
         print(f"facerig: error: {e}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        if args.debug:
+            raise
+        print("facerig: error: out of memory", file=sys.stderr)
         return 1
     except BrokenPipeError:
         # The reader went away (e.g. `facerig info RIG | head`): nothing to report.

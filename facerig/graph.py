@@ -4,6 +4,9 @@ Nodes declare typed input and output :class:`Port` s and a pure ``compute``.
 A :class:`Graph` wires outputs to inputs, caches every node's outputs and
 recomputes on demand (pull) only the nodes made dirty by a ``set``,
 ``connect`` or ``disconnect`` — that node and everything downstream of it.
+A graph may be shared between threads: every public method holds the
+graph's re-entrant :attr:`Graph.lock`, and callers that need several calls
+to act as one (set controls, then pull) hold it around them.
 
 Rules, chosen once:
 
@@ -30,7 +33,7 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from contextlib import contextmanager
@@ -41,7 +44,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import FormatError, GraphError
-from .io import atomic_write
+from .io import NpzArrays, atomic_write, read_json
 from .mesh import PolyMesh
 
 FORMAT = "facerig.graph"
@@ -299,9 +302,11 @@ def loading(type_name: str):
     """
     try:
         yield
-    except FormatError:
-        raise
-    except (KeyError, TypeError, IndexError, ValueError) as e:
+    except FormatError as e:
+        if f"node type {type_name}" in str(e):
+            raise
+        raise FormatError(f"node type {type_name}: {e}") from e
+    except (KeyError, TypeError, IndexError, ValueError, AttributeError, OverflowError) as e:
         raise FormatError(f"node type {type_name}: malformed saved data ({e})") from e
 
 
@@ -396,6 +401,15 @@ def node_type(type_name: str) -> type[Node]:
 # The graph
 
 
+def _locked(method):
+    """Run a Graph method holding the graph's lock."""
+    def run(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    run.__name__, run.__qualname__, run.__doc__ = method.__name__, method.__qualname__, method.__doc__
+    return run
+
+
 class Graph:
     """Nodes, connections, set values and the output cache.
 
@@ -417,6 +431,26 @@ class Graph:
         self._sources: dict[tuple[str, str], tuple[str, str]] = {}  # (dst, in) -> (src, out)
         self._cache: dict[str, dict[str, Any]] = {}             # clean nodes only
         self._stats: dict[str, dict[str, float]] = {}
+        # Bumped by every invalidation: a compute that saw its inputs change
+        # while it ran (a compute that edits the graph) must not be cached.
+        self._epoch = 0
+        self._lock = threading.RLock()
+
+    @property
+    def lock(self) -> threading.RLock:
+        """The graph's re-entrant lock, held by every public method.
+
+        Hold it around several calls that must see no other thread's edits
+        in between, e.g. setting inputs and then pulling an output.
+
+        Example
+        -------
+        >>> g = Graph()
+        >>> with g.lock:
+        ...     len(g.nodes)
+        0
+        """
+        return self._lock
 
     # ---- building
 
@@ -430,6 +464,7 @@ class Graph:
         """Every connection as ``("src.out", "dst.in")``."""
         return [(f"{s}.{o}", f"{d}.{i}") for (d, i), (s, o) in self._sources.items()]
 
+    @_locked
     def add(self, node: Node, name: str | None = None) -> str:
         """Add a node; return its name.
 
@@ -500,6 +535,7 @@ class Graph:
             raise GraphError(f"{path} is an {found[0]}, not an {kind}")
         return name, port, found[1], found[0]
 
+    @_locked
     def connect(self, src: str, dst: str) -> None:
         """Connect output `src` ("node.out") to input `dst` ("node.in").
 
@@ -525,6 +561,7 @@ class Graph:
         self._sources[(d, di)] = (s, so)
         self._invalidate(d)
 
+    @_locked
     def disconnect(self, src: str, dst: str) -> None:
         """Remove the connection `src` → `dst`; `dst` falls back to its default.
 
@@ -564,14 +601,21 @@ class Graph:
         return None
 
     def _invalidate(self, name: str) -> None:
-        # Invariant: a dirty node's downstream is dirty too, so the walk can
-        # stop at nodes already dirty.
-        stack = [name]
+        # Clear the whole downstream closure, cached or not: stopping at an
+        # uncached node would leave stale entries below it whenever a result
+        # was cached out of order (an edit made while a compute ran).
+        self._epoch += 1
+        downstream: dict[str, list[str]] = {}
+        for (d, _), (s, _) in self._sources.items():
+            downstream.setdefault(s, []).append(d)
+        stack, seen = [name], {name}
         while stack:
             n = stack.pop()
-            if self._cache.pop(n, None) is None:
-                continue
-            stack.extend(d for (d, _), (s, _) in self._sources.items() if s == n)
+            self._cache.pop(n, None)
+            for d in downstream.get(n, ()):
+                if d not in seen:
+                    seen.add(d)
+                    stack.append(d)
 
     # ---- values
 
@@ -587,6 +631,10 @@ class Graph:
             If `path` is not an input, is connected, or `value` does not
             fit the port's type.
         """
+        with self._lock:
+            self._set(path, value)
+
+    def _set(self, path: str, value: Any) -> None:
         name, port, p, _ = self._port(path, "input")
         if (name, port) in self._sources:
             raise GraphError("{} is driven by {}.{}; disconnect it to set a value".format(
@@ -597,7 +645,10 @@ class Graph:
         if isinstance(value, np.ndarray):
             value = _frozen(value.copy())
         elif ptype.convert is not None:
-            value = ptype.convert(value)
+            try:
+                value = ptype.convert(value)
+            except OverflowError:  # float(10**400)
+                raise GraphError(f"{path} ({p.type}): {value!r} is too large") from None
         key = (name, port)
         if key in self._values and _same(self._values[key], value):
             return
@@ -610,14 +661,16 @@ class Graph:
         An input's value is its source's output if connected, else the value
         set on it, else its port default.
         """
-        name, port, _, kind = self._port(path)
-        if kind == "output":
-            return self._pull(name)[port]
-        return self._input_value(name, port)
+        with self._lock:
+            name, port, _, kind = self._port(path)
+            if kind == "output":
+                return self._pull(name)[port]
+            return self._input_value(name, port)
 
     def evaluate(self, paths: Iterable[str]) -> dict[str, Any]:
-        """Values of several ports, as ``{"node.port": value}``."""
-        return {p: self.get(p) for p in paths}
+        """Values of several ports, as ``{"node.port": value}``, all from one state of the graph."""
+        with self._lock:
+            return {p: self.get(p) for p in paths}
 
     def _input_value(self, name: str, port: str) -> Any:
         src = self._sources.get((name, port))
@@ -635,6 +688,7 @@ class Graph:
         if cached is not None:
             return cached
         node = self._nodes[name]
+        epoch = self._epoch
         kwargs = {port: self._input_value(name, port) for port in node.inputs}
         start = time.perf_counter()
         try:
@@ -659,11 +713,13 @@ class Graph:
         stats = self._stats[name]
         stats["computes"] += 1
         stats["seconds"] += seconds
-        self._cache[name] = result
+        if self._epoch == epoch:
+            self._cache[name] = result
         return result
 
     # ---- introspection
 
+    @_locked
     def stats(self) -> dict[str, dict[str, float]]:
         """Per node: ``{"computes": int, "seconds": float}`` since the last reset.
 
@@ -671,6 +727,7 @@ class Graph:
         """
         return {n: dict(s) for n, s in self._stats.items()}
 
+    @_locked
     def reset_stats(self) -> None:
         """Zero every node's compute count and time."""
         for s in self._stats.values():
@@ -689,6 +746,7 @@ class Graph:
 
     # ---- saving
 
+    @_locked
     def to_json(self, arrays: dict[str, np.ndarray]) -> dict:
         """The graph as JSON-plain data; arrays go into `arrays`.
 
@@ -738,7 +796,7 @@ class Graph:
             if not isinstance(node_data, dict) or not isinstance(values, dict):
                 raise FormatError(f"graph node {name!r}: 'data' and 'values' must be objects")
             prefix = f"nodes/{name}/"
-            own = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+            own = _Prefixed(arrays, prefix)
             try:
                 graph.add(ntype.from_json(node_data, own, context), name)
             except (GraphError, TypeError) as e:  # TypeError: parameters the class does not take
@@ -791,11 +849,32 @@ class Graph:
         try:
             return cls.from_json(doc, arrays, context)
         except FormatError as e:
+            if str(e).startswith(os.fspath(path)):  # already names the file (or its sidecar)
+                raise
             raise FormatError(f"{os.fspath(path)}: {e}") from e
 
 
 # --------------------------------------------------------------------------
 # Values, arrays and files (shared with facerig.rig)
+
+
+class _Prefixed(Mapping):
+    """The arrays under ``prefix``, without it, looked up (and so read) on demand."""
+
+    def __init__(self, arrays: Mapping[str, np.ndarray], prefix: str):
+        self._arrays, self._prefix = arrays, prefix
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if not isinstance(key, str):
+            raise KeyError(key)
+        return self._arrays[self._prefix + key]
+
+    def __iter__(self):
+        n = len(self._prefix)
+        return (k[n:] for k in self._arrays if k.startswith(self._prefix))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -883,21 +962,18 @@ def read_document(path: str | os.PathLike, fmt: str, version: int) -> tuple[dict
     doc : dict
         The JSON object, whose ``"format"`` is `fmt` and ``"version"`` at
         most `version`.
-    arrays : dict
-        The sidecar's arrays (empty without a sidecar).
+    arrays : mapping
+        The sidecar's arrays (empty without a sidecar), each read and
+        checked only when looked up (:class:`facerig.io.NpzArrays`).
 
     Raises
     ------
     FormatError
-        Naming the file, for unreadable JSON, another format, or a version
-        newer than `version`.
+        Naming the file, for a file that is not regular or too large,
+        unreadable JSON, another format, or a version newer than `version`.
     """
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise FormatError(f"{path}: cannot read JSON: {e}") from e
+    doc = read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != fmt:
         got = doc.get("format") if isinstance(doc, dict) else None
         raise FormatError(f"{path}: not a {fmt} file (format {got!r})")
@@ -906,12 +982,7 @@ def read_document(path: str | os.PathLike, fmt: str, version: int) -> tuple[dict
         raise FormatError(f"{path}: invalid version {v!r}")
     if v > version:
         raise FormatError(f"{path}: {fmt} version {v} is newer than this facerig reads ({version})")
-    arrays = {}
     sidecar = path + ".npz"
-    if os.path.exists(sidecar):
-        try:
-            with np.load(sidecar, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise FormatError(f"{sidecar}: cannot read arrays: {e}") from e
+    # Arrays are read when a node asks for them, each checked first (see NpzArrays).
+    arrays = NpzArrays(sidecar) if os.path.exists(sidecar) else {}
     return doc, arrays

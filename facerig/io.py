@@ -1,7 +1,8 @@
 """Reading and writing meshes, and writing files atomically.
 
-Reading: PLY through pymeshlab, checked against the file's own point, face
-and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
+Reading: PLY by numpy for the common layout (every PLY facerig writes),
+keeping faces as written, else through pymeshlab, checked against the
+file's own point, face and corner counts; OBJ by a numpy scan (which finds bad lines and keeps the
 file's corner order; the tests hold it to pymeshlab's reading of real
 assets); OFF by numpy alone, since pymeshlab's OFF loader scrambles polygons
 of five or more corners; USD (``.usda``, ``.usdc``, ``.usd``) through ``pxr``
@@ -11,6 +12,10 @@ silently: unused and coincident points are kept, in the file's order.
 Writing: OBJ, PLY and OFF are written here with numpy, so polygons are kept
 as they are (pymeshlab's ``Mesh`` constructor only takes triangles); USD goes
 through :mod:`facerig.usd`.
+
+Only regular files of bounded size are read (:func:`check_regular_file`;
+a device such as ``/dev/zero`` or a FIFO is refused), and ``.npz``
+sidecars are read one checked array at a time (:class:`NpzArrays`).
 
 Every file facerig writes goes through :func:`atomic_write` or
 :func:`atomic_path`: the data lands in a temporary file next to the target
@@ -26,7 +31,8 @@ import os
 import re
 import secrets
 import warnings
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
@@ -36,8 +42,8 @@ import numpy as np
 from .errors import FormatError, MeshError
 from .mesh import PolyMesh
 
-__all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh",
-           "MESH_EXTENSIONS", "USD_EXTENSIONS"]
+__all__ = ["atomic_write", "atomic_path", "read_mesh", "write_mesh", "read_json", "parse_json",
+           "check_regular_file", "NpzArrays", "MESH_EXTENSIONS", "USD_EXTENSIONS"]
 
 #: Extensions read and written through pymeshlab / numpy.
 MESH_EXTENSIONS = (".obj", ".ply", ".off")
@@ -142,6 +148,10 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
             f.flush()
             os.fsync(f.fileno())
         _commit(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        _name_target(e, tmp, path)
+        raise
     except BaseException:
         _remove_quietly(tmp)
         raise
@@ -195,16 +205,107 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         finally:
             os.close(fd)
         _commit(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        _name_target(e, tmp, path)
+        raise
     except BaseException:
         _remove_quietly(tmp)
         raise
 
 
+def _name_target(e: OSError, tmp: Path, path: Path) -> None:
+    # The temporary file is an implementation detail: errors name the target.
+    if e.filename is None and e.errno is None:  # a bare OSError("message"): leave its text alone
+        return
+    if e.filename is None or os.fspath(e.filename) == os.fspath(tmp):
+        e.filename = os.fspath(path)
+    if e.filename2 is not None and os.fspath(e.filename2) == os.fspath(tmp):
+        e.filename2 = None
+
+
 # -- reading --------------------------------------------------------------
+
+
+#: Largest JSON file (rig, graph, curvenet, landmarks) read, in bytes.
+MAX_JSON_BYTES = 512 * 2**20
+#: Largest mesh file read, in bytes.
+MAX_MESH_BYTES = 4 * 2**30
+#: Largest single array read from an ``.npz`` sidecar, in bytes (as declared
+#: by its header, checked before anything is decompressed).
+MAX_ARRAY_BYTES = 2 * 2**30
+#: Most arrays an ``.npz`` sidecar may hold.
+MAX_ARRAYS = 10_000
+
+
+def check_regular_file(path: str | os.PathLike, limit: int, error=FormatError) -> int:
+    """Refuse anything but a regular file of at most `limit` bytes; return its size.
+
+    A device (``/dev/zero``), a FIFO or a folder would be read without end
+    or block; a file larger than any facerig writes is refused before it is
+    read.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    limit : int
+        Largest size accepted, in bytes.
+    error : type
+        The exception class to raise (a :class:`FacerigError`).
+
+    Returns
+    -------
+    int
+        The file's size in bytes.
+
+    Example
+    -------
+    >>> try:
+    ...     check_regular_file("/dev/zero", 100)
+    ... except FormatError as e:
+    ...     print(e)
+    /dev/zero: not a regular file
+    """
+    import stat
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise error(f"{os.fspath(path)}: cannot read ({e.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{os.fspath(path)}: not a regular file")
+    if st.st_size > limit:
+        raise error(f"{os.fspath(path)}: the file is {st.st_size} bytes, more than the {limit} "
+                    "bytes facerig reads")
+    return st.st_size
+
+
+def parse_json(text: str | bytes, where: str):
+    """Parse JSON text, turning every failure into one :class:`FormatError` naming `where`.
+
+    Besides syntax errors this covers nesting too deep for the parser
+    (``RecursionError``) and integers too long to convert (``ValueError``).
+
+    Example
+    -------
+    >>> parse_json('[1, 2]', "x.json")
+    [1, 2]
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise FormatError(f"{where}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except UnicodeDecodeError:
+        raise FormatError(f"{where}: invalid JSON (not UTF-8 text)") from None
+    except RecursionError:
+        raise FormatError(f"{where}: invalid JSON (nested too deeply)") from None
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise FormatError(f"{where}: invalid JSON ({e})") from None
 
 
 def read_json(path: str | os.PathLike):
     """Parse a JSON file, turning failures into one clear :class:`FormatError`.
+
+    Only a regular file of at most :data:`MAX_JSON_BYTES` is read.
 
     Parameters
     ----------
@@ -222,13 +323,106 @@ def read_json(path: str | os.PathLike):
     {'a': 1}
     """
     path = Path(path)
+    check_regular_file(path, MAX_JSON_BYTES)
     try:
-        return json.loads(path.read_text())
+        with open(path, "rb") as f:
+            data = f.read(MAX_JSON_BYTES + 1)
     except OSError as e:
         raise FormatError(f"{path}: cannot read ({e.strerror})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        where = f" at line {e.lineno}, column {e.colno}: {e.msg}" if isinstance(e, json.JSONDecodeError) else ""
-        raise FormatError(f"{path}: invalid JSON{where}") from None
+    if len(data) > MAX_JSON_BYTES:
+        raise FormatError(f"{path}: more than the {MAX_JSON_BYTES} bytes facerig reads")
+    return parse_json(data, str(path))
+
+
+class NpzArrays(Mapping):
+    """The arrays of an ``.npz`` file, each checked and read only when asked for.
+
+    Opening reads the zip directory only. An array's ``.npy`` header (dtype,
+    shape) is checked before its data is decompressed: plain numbers only
+    (no object or structured dtypes), at most :data:`MAX_ARRAY_BYTES`, and a
+    size agreeing with the zip entry's. So a tampered sidecar can neither
+    unpickle nor exhaust memory, and arrays nobody reads are never inflated.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Raises
+    ------
+    FormatError
+        Naming the file (and the array), when it cannot be read as such.
+
+    Example
+    -------
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / "a.npz"; np.savez(p, x=np.arange(3))
+    >>> NpzArrays(p)["x"].tolist()
+    [0, 1, 2]
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        size = check_regular_file(self.path, MAX_ARRAYS * MAX_ARRAY_BYTES)
+        try:
+            with zipfile.ZipFile(self.path) as z:
+                infos = z.infolist()
+        except (OSError, zipfile.BadZipFile, ValueError, EOFError) as e:
+            raise FormatError(f"{self.path}: cannot read arrays: {e}") from None
+        if len(infos) > MAX_ARRAYS:
+            raise FormatError(f"{self.path}: {len(infos)} arrays, more than the {MAX_ARRAYS} facerig reads")
+        self._infos = {}
+        for info in infos:
+            if not info.filename.endswith(".npy"):
+                raise FormatError(f"{self.path}: cannot read arrays: member {info.filename!r} is not an .npy array")
+            self._infos[info.filename[:-4]] = info
+        self._size = size
+        self._loaded: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._loaded:
+            info = self._infos[key]  # KeyError for a missing array, as a dict
+            self._loaded[key] = self._read(key, info)
+        return self._loaded[key]
+
+    def __iter__(self):
+        return iter(self._infos)
+
+    def __len__(self) -> int:
+        return len(self._infos)
+
+    def _read(self, key: str, info) -> np.ndarray:
+        fmt = np.lib.format
+        where = f"{self.path}: cannot read arrays: {key!r}"
+        try:
+            with zipfile.ZipFile(self.path) as z, z.open(info) as f:
+                version = fmt.read_magic(f)
+                if version == (1, 0):
+                    shape, fortran, dtype = fmt.read_array_header_1_0(f, max_header_size=10_000)
+                elif version == (2, 0):
+                    shape, fortran, dtype = fmt.read_array_header_2_0(f, max_header_size=10_000)
+                else:
+                    raise ValueError(f"unsupported .npy version {version}")
+                if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None \
+                        or dtype.kind not in "biufc":
+                    raise FormatError(f"{where}: dtype {dtype} is not plain numbers")
+                count = int(np.prod(shape, dtype=object))
+                nbytes = count * dtype.itemsize
+                if nbytes > MAX_ARRAY_BYTES:
+                    raise FormatError(f"{where}: declares shape {shape} ({nbytes} bytes), more than "
+                                      f"the {MAX_ARRAY_BYTES} bytes facerig reads")
+                if info.file_size != f.tell() + nbytes:
+                    raise FormatError(f"{where}: declares shape {shape} but holds "
+                                      f"{info.file_size - f.tell()} bytes of data, not {nbytes}")
+                data = f.read(nbytes)
+        except FormatError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, SyntaxError) as e:
+            raise FormatError(f"{where}: {e}") from None
+        if len(data) != nbytes:
+            raise FormatError(f"{where}: truncated")
+        a = np.frombuffer(data, dtype=dtype, count=count)
+        a = a.reshape(shape[::-1]).T if fortran else a.reshape(shape)
+        return a.copy()
 
 
 def _check_readable(path: Path) -> str:
@@ -239,6 +433,7 @@ def _check_readable(path: Path) -> str:
         raise MeshError(f"{path}: no such file")
     if not path.is_file():
         raise MeshError(f"{path}: not a file")
+    check_regular_file(path, MAX_MESH_BYTES, MeshError)
     if not os.access(path, os.R_OK):
         raise MeshError(f"{path}: not readable (permission denied)")
     if path.stat().st_size == 0:
@@ -328,6 +523,9 @@ def _read_ply(path: Path) -> PolyMesh:
     more than 255 corners; the header's point and face counts and the corner
     total (from the file size, or the ASCII face lines) catch all of these.
     """
+    mesh = _read_ply_numpy(path)
+    if mesh is not None:
+        return mesh
     n_points, n_faces, n_corners = _ply_expected(path)
     ms = _load_pymeshlab(path)
     m = ms.current_mesh()
@@ -361,6 +559,185 @@ def _read_ply(path: Path) -> PolyMesh:
 _PLY_SIZES = {b"char": 1, b"uchar": 1, b"int8": 1, b"uint8": 1, b"short": 2, b"ushort": 2,
               b"int16": 2, b"uint16": 2, b"int": 4, b"uint": 4, b"int32": 4, b"uint32": 4,
               b"float": 4, b"float32": 4, b"double": 8, b"float64": 8}
+
+
+_PLY_TYPES = {b"char": "i1", b"uchar": "u1", b"int8": "i1", b"uint8": "u1", b"short": "i2", b"ushort": "u2",
+              b"int16": "i2", b"uint16": "u2", b"int": "i4", b"uint": "u4", b"int32": "i4", b"uint32": "u4",
+              b"float": "f4", b"float32": "f4", b"double": "f8", b"float64": "f8"}
+
+
+def _ply_layout(path: Path):
+    """The PLY header as (format, [(name, count, scalar props, list props)], header length), or None
+    when a line is not understood (the pymeshlab path then reports it)."""
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            return None
+        fmt, elements = None, []
+        for _ in range(10_000):
+            line = f.readline()
+            if not line:
+                return None
+            words = line.split()
+            if not words or words[0] in (b"comment", b"obj_info"):
+                continue
+            if words[0] == b"format" and len(words) >= 2:
+                fmt = words[1]
+            elif words[0] == b"element" and len(words) == 3 and words[2].isdigit():
+                elements.append((words[1], int(words[2]), [], []))
+            elif words[0] == b"property" and elements:
+                if words[1:2] == [b"list"] and len(words) == 5 and words[2] in _PLY_TYPES \
+                        and words[3] in _PLY_TYPES:
+                    elements[-1][3].append((words[4], _PLY_TYPES[words[2]], _PLY_TYPES[words[3]]))
+                elif len(words) == 3 and words[1] in _PLY_TYPES:
+                    elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
+                else:
+                    return None
+            elif words[0] == b"end_header":
+                return fmt, elements, f.tell()
+            else:
+                return None
+    return None
+
+
+def _read_ply_numpy(path: Path) -> PolyMesh | None:
+    """Read the common PLY layout in numpy, keeping every face as written.
+
+    The layout: a vertex element of scalar properties with x, y, z; a face
+    element whose one property is the list of corners; other elements of
+    scalars only. pymeshlab drops faces that repeat a corner (which facerig
+    writes for such input) and misreads polygons of more than 255 corners,
+    so this layout, which covers every PLY facerig writes, never goes
+    through it. Other layouts return None.
+    """
+    layout = _ply_layout(path)
+    if layout is None:
+        return None
+    fmt, elements, header_len = layout
+    names = [e[0] for e in elements]
+    if b"vertex" not in names or fmt not in (b"ascii", b"binary_little_endian", b"binary_big_endian"):
+        return None
+    vertex = elements[names.index(b"vertex")]
+    face = elements[names.index(b"face")] if b"face" in names else None
+    if {b"x", b"y", b"z"} - {p[0] for p in vertex[2]} or vertex[3]:
+        return None
+    if face is not None and (face[2] or len(face[3]) != 1):
+        return None
+    if any(e[3] for e in elements if e is not face):
+        return None
+    data = path.read_bytes()
+    if fmt == b"ascii":
+        points, counts, indices = _ply_ascii(path, data[header_len:], elements, vertex, face)
+    else:
+        points, counts, indices = _ply_binary(path, data, header_len, elements, vertex, face,
+                                              "<" if fmt == b"binary_little_endian" else ">")
+    try:
+        return PolyMesh(points, counts, indices)
+    except MeshError as e:
+        raise MeshError(f"{path}: {e}") from None
+
+
+def _ply_binary(path, data, offset, elements, vertex, face, endian):
+    points = counts = indices = None
+    for el in elements:
+        name, n, scalars, lists = el
+        if el is face:
+            _, cdt, idt = lists[0]
+            counts, indices, offset = _ply_binary_faces(path, data, offset, n, np.dtype(endian + cdt),
+                                                        np.dtype(endian + idt))
+            continue
+        dt = np.dtype([(p.decode(errors="replace") + f"_{k}", endian + t) for k, (p, t) in enumerate(scalars)])
+        if offset + n * dt.itemsize > len(data):
+            raise MeshError(f"{path}: truncated: the header declares {n} {name.decode(errors='replace')} "
+                            "records, the file ends before them")
+        rec = np.frombuffer(data, dt, n, offset)
+        offset += n * dt.itemsize
+        if el is vertex:
+            cols = [f"{p.decode()}_{k}" for k, (p, _) in enumerate(scalars) if p in (b"x", b"y", b"z")]
+            order = {c.split("_")[0]: c for c in cols}
+            points = np.stack([rec[order[a]].astype(np.float64) for a in "xyz"], axis=1)
+    if offset != len(data):
+        raise MeshError(f"{path}: the file size does not match its PLY header (truncated or extra bytes?)")
+    if counts is None:
+        counts, indices = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return points, counts, indices
+
+
+def _ply_binary_faces(path, data, offset, n_faces, cdt, idt):
+    """Count-prefixed corner lists, decoded a run of equal counts at a time."""
+    counts = np.empty(n_faces, np.int64)
+    parts = []
+    f = 0
+    while f < n_faces:
+        if offset + cdt.itemsize > len(data):
+            raise MeshError(f"{path}: truncated: the file ends at face {f} of {n_faces}")
+        c = int(np.frombuffer(data, cdt, 1, offset)[0])
+        if c < 3:
+            raise MeshError(f"{path}: face {f} has {c} corners (at least 3 needed)")
+        rec = cdt.itemsize + c * idt.itemsize
+        most = min(n_faces - f, (len(data) - offset) // rec)
+        if most < 1:
+            raise MeshError(f"{path}: truncated: the file ends at face {f} of {n_faces}")
+        run, probe = 0, 64
+        while run < most:
+            k = min(probe, most - run)
+            block = np.frombuffer(data, np.uint8, k * rec, offset + run * rec).reshape(k, rec)
+            other = np.flatnonzero(block[:, :cdt.itemsize].copy().view(cdt).ravel() != c)
+            if len(other):
+                run += int(other[0])
+                break
+            run, probe = run + k, probe * 2
+        block = np.frombuffer(data, np.uint8, run * rec, offset).reshape(run, rec)
+        parts.append(block[:, cdt.itemsize:].copy().view(idt).reshape(run, c).astype(np.int64).ravel())
+        counts[f:f + run] = c
+        f += run
+        offset += run * rec
+    indices = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    return counts, indices, offset
+
+
+def _ply_ascii(path, body, elements, vertex, face):
+    lines = body.split(b"\n")
+    start = 0
+    points = counts = indices = None
+    for el in elements:
+        name, n, scalars, lists = el
+        rows = lines[start:start + n]
+        if len(rows) < n or (n and not rows[-1].strip()):
+            raise MeshError(f"{path}: truncated: fewer {name.decode(errors='replace')} lines than the "
+                            f"header's {n}")
+        line0 = start
+        start += n
+        if el is vertex:
+            vals = _numbers(b"\n".join(rows), np.float64)
+            if vals is None or vals.size != n * len(scalars):
+                raise MeshError(f"{path}: unreadable vertex lines (expected {len(scalars)} numbers on each "
+                                f"of {n} lines)")
+            vals = vals.reshape(n, len(scalars))
+            names = [p for p, _ in scalars]
+            points = vals[:, [names.index(a) for a in (b"x", b"y", b"z")]]
+        elif el is face:
+            blob = b"\n".join(rows)
+            width = np.bincount(_token_lines(blob)[1], minlength=n)[:n] if n else np.zeros(0, np.int64)
+            vals = _numbers(blob, np.float64)
+            if vals is None or vals.size != width.sum():
+                raise MeshError(f"{path}: unreadable face lines")
+            first = np.cumsum(width) - width
+            counts = vals[first]
+            bad = (counts != width - 1) | (counts < 3)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise MeshError(f"{path}, face {k} (line {line0 + k + 1} after the header): a face needs "
+                                "a corner count of at least 3, then that many point indices")
+            keep = np.ones(vals.size, bool)
+            keep[first] = False
+            raw = vals[keep]
+            indices = raw.astype(np.int64)
+            if (raw != indices).any():
+                raise MeshError(f"{path}: a face index is not an integer")
+            counts = counts.astype(np.int64)
+    if counts is None:
+        counts, indices = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return points, counts, indices
 
 
 def _ply_expected(path: Path) -> tuple[int, int, int | None]:
@@ -505,8 +882,9 @@ def _off_bad_token(path: Path, text: bytes, tok_line: np.ndarray) -> None:
 
 
 _SLASH_TAIL = re.compile(rb"/\S*")
-_V_LINE = re.compile(rb"^v[ \t]+([^\n]*)", re.M)
-_F_LINE = re.compile(rb"^f[ \t]+([^\n]*)", re.M)
+# Lines may be indented (pymeshlab and other readers accept that).
+_V_LINE = re.compile(rb"^[ \t]*v[ \t]+([^\n]*)", re.M)
+_F_LINE = re.compile(rb"^[ \t]*f[ \t]+([^\n]*)", re.M)
 
 
 def _line_of(data: bytes, pattern: re.Pattern, k: int) -> tuple[int, str]:
@@ -534,6 +912,8 @@ def _read_obj(path: Path) -> PolyMesh:
     reads the file once.
     """
     data = path.read_bytes()
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark: spaces keep the offsets
+        data = b"   " + data[3:]
     vrows = _V_LINE.findall(data)
     if not vrows:
         raise MeshError(f"{path}: no vertex ('v') lines; not an OBJ mesh, or a garbled file")
