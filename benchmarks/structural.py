@@ -183,13 +183,13 @@ def markdown(results: list[dict]) -> str:
     lines += ["", "Symbolic analyses per binding over all its edits, and the fill-reducing "
               "orderings (PARDISO, one thread; analysis once per mesh, numeric factorization per "
               "edit; ms):", "",
-              "| mesh | backend | analyses / factorizations | AMD analyse | AMD factorize | AMD fill "
+              "| mesh | backend | analyses / factorizations | min-degree analyse | min-degree factorize | min-degree fill "
               "| METIS analyse | METIS factorize | METIS fill |",
               "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         o = r.get("orderings", {})
         cells = [f"{_ms(o[k]['analyze'])} | {_ms(o[k]['factorize'])} | {o[k]['fill']:,}"
-                 if k in o else "— | — | —" for k in ("amd", "metis")]
+                 if k in o else "— | — | —" for k in ("mindegree", "metis")]
         lines.append(f"| {r['label']} | {r['backend']} ({r['ordering']}) | "
                      f"{r['analyses_after']} / {r['factorizations']} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines) + "\n"

@@ -51,7 +51,7 @@ class Binding:
         Stiffness of the sample constraints; ``100 × mean edge length`` by default.
     density : float
         Rasterization density (samples per mean edge length).
-    ordering : {"metis", "amd"}
+    ordering : {"metis", "mindegree"}
         Fill-reducing ordering of the symbolic analysis.
 
     Attributes

@@ -33,7 +33,7 @@ from cholespy import CholeskySolverD, MatrixType
 from .errors import FacerigError
 
 #: PARDISO's fill-reducing orderings (iparm[1]): minimum degree, METIS nested dissection.
-ORDERINGS = {"amd": 0, "metis": 2}
+ORDERINGS = {"mindegree": 0, "metis": 2}
 
 
 class SparseCholesky:
@@ -146,7 +146,7 @@ class SymbolicCholesky:
     pattern : scipy.sparse matrix
         Symmetric N×N; its stored entries (explicit zeros included) are the
         pattern. Every diagonal entry must be stored.
-    ordering : {"metis", "amd"}
+    ordering : {"metis", "mindegree"}
         Fill-reducing ordering (METIS nested dissection or minimum degree).
 
     Attributes

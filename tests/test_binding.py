@@ -148,7 +148,7 @@ def test_replaced_factor_refuses_to_solve():
     if not pardiso_available():
         pytest.skip("MKL's PARDISO is not available")
     A = sp.csr_matrix(np.array([[4.0, 1.0], [1.0, 3.0]]))
-    s = SymbolicCholesky(A, ordering="amd")
+    s = SymbolicCholesky(A, ordering="mindegree")
     old = s.factorize(s.values(A))
     new = s.factorize(2 * s.values(A))
     np.testing.assert_allclose(A @ new.solve(np.array([2.0, 4.0])), [1.0, 2.0], atol=1e-14)
