@@ -91,7 +91,7 @@ class Binding:
     """
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
-                 density: float = 5.0, ordering: str = "metis"):
+                 density: float = 5.0, ordering: str = "mindegree"):
         if curvenet.mesh is not mesh and curvenet.mesh.n_points != mesh.n_points:
             raise CurvenetError("the curvenet belongs to a mesh with a different number of points")
         self.mesh = mesh
@@ -116,6 +116,8 @@ class Binding:
         self._upper = U
         self.symbolic = (SymbolicCholesky(self._structure(U), ordering)
                          if pardiso_available() else None)
+        # The system's values are laid out in U's order: the analysis must see the same.
+        assert self.symbolic is None or np.array_equal(self.symbolic.upper.indices, U.indices)
         self._locators: dict[tuple, SurfaceLocator] = {}
         self._samples: dict = {}        # per-curve rasterization, reused across edits
         self._projections: dict = {}    # per-curve closest points, reused across edits
@@ -130,7 +132,7 @@ class Binding:
     def _bind(self) -> None:
         """Everything that depends on the net's points and curves: S, B, held, the factor."""
         mesh, net = self.mesh, self.curvenet
-        self.structure_version = net.structure_version
+        version = net.structure_version
         raster = rasterize(net, self.density, self._samples)
         hit = self._project(mesh, net, raster)
         comps = mesh.components
@@ -147,6 +149,8 @@ class Binding:
             self._factor = self.symbolic.factorize(values)
         else:
             self._factor = SparseCholesky(self._full(values))
+        # Last: a bind that failed is tried again on next use.
+        self.structure_version = version
 
     def _system_values(self, hit: SurfacePoints, held: np.ndarray) -> np.ndarray:
         """The upper triangle of ``L + κBᵀB`` (identity on held points), on L's pattern."""

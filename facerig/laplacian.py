@@ -154,6 +154,26 @@ def _slots_kernel(indptr, indices, idx):
     return out
 
 
+@numba.njit(cache=True)
+def _scatter_add(data, slots, values):
+    for k in range(len(slots)):
+        data[slots[k]] += values[k]
+
+
+@numba.njit(cache=True)
+def _symmetrized(indptr, indices, data):
+    # (A + Aᵀ) / 2 on a symmetric pattern: entry (i, j) meets (j, i) found in row j.
+    out = np.empty_like(data)
+    for i in range(len(indptr) - 1):
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            t = indptr[j]
+            while indices[t] != i:
+                t += 1
+            out[k] = 0.5 * (data[k] + data[t])
+    return out
+
+
 def face_stiffness(X: np.ndarray, lam: float = 1.0, area_eps: float = 0.0) -> np.ndarray:
     """Per-face stiffness matrices ``L_f`` for faces of equal corner count.
 
@@ -306,14 +326,10 @@ def assemble_laplacian(blocks, n_points: int, pattern=None) -> sp.csr_matrix:
     indptr, indices, slots = laplacian_pattern(blocks, n_points) if pattern is None else pattern
     data = np.zeros(len(indices))
     for s, (_, _, Lf) in zip(slots, blocks):
-        data += np.bincount(s.ravel(), weights=Lf.ravel(), minlength=len(indices))
+        _scatter_add(data, s.ravel(), Lf.ravel())
     # Summation order can leave ~1e-17 asymmetry; make it exact so Cholesky sees a symmetric matrix.
-    L = sp.csr_matrix((data, indices, indptr), shape=(n_points, n_points))
-    T = sp.csr_matrix((np.arange(len(indices), dtype=np.float64), indices, indptr),
-                      shape=(n_points, n_points)).T.tocsr()
-    T.sort_indices()
-    L.data = 0.5 * (data + data[T.data.astype(np.int64)])
-    return L
+    return sp.csr_matrix((_symmetrized(indptr, indices, data), indices, indptr),
+                         shape=(n_points, n_points))
 
 
 def polygon_laplacian(mesh: PolyMesh, lam: float = 1.0) -> sp.csr_matrix:

@@ -183,7 +183,8 @@ class SymbolicCholesky:
         n = P.shape[0]
         if P.shape != (n, n):
             raise FacerigError(f"matrix must be square, got {P.shape}")
-        U = sp.triu(P, format="csr")
+        # Most callers pass the upper triangle already (sorted, no duplicates): keep it as is.
+        U = P if _is_sorted_upper(P) else sp.triu(P, format="csr")
         U.sum_duplicates()
         U.sort_indices()
         rows = np.repeat(np.arange(n), np.diff(U.indptr))
@@ -298,6 +299,11 @@ class SymbolicCholesky:
                 self._call(-1)
         except Exception:
             pass
+
+
+def _is_sorted_upper(P: sp.csr_matrix) -> bool:
+    rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+    return bool(P.has_canonical_format and (P.indices >= rows).all())
 
 
 class PardisoFactor:
