@@ -104,7 +104,16 @@ def _check_rhs(rhs, n: int) -> np.ndarray:
 
 _MKL = None
 _MKL_DOMAIN_PARDISO = 4
-_MKL_CBWR_AUTO, _MKL_CBWR_STRICT = 2, 0x10000
+
+
+def _aligned(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 copy of ``a`` starting on a 64-byte boundary."""
+    a = np.asarray(a, dtype=np.float64)
+    buf = np.empty(a.size + 8, dtype=np.float64)
+    start = (-buf.ctypes.data % 64) // 8
+    out = buf[start:start + a.size].reshape(a.shape)
+    out[...] = a
+    return out
 
 
 def _mkl():
@@ -119,9 +128,11 @@ def _mkl():
                                     ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, ctypes.c_void_p, P(i32)]
             lib.pardiso.restype = None
-            # Bit-identical results whatever the arrays' alignment (MKL picks
-            # code paths by alignment otherwise): must precede other MKL calls.
-            lib.MKL_CBWR_Set(ctypes.c_int(_MKL_CBWR_AUTO | _MKL_CBWR_STRICT))
+            # Bit-identical results from run to run: one thread, and every array
+            # handed to PARDISO 64-byte aligned (``_aligned``), since MKL's
+            # loops take alignment-dependent paths. MKL's own reproducibility
+            # modes (MKL_CBWR_Set, AUTO or STRICT) made solves 4-15x slower
+            # (measured on ICT), so they are not used.
             # One thread unless MKL_NUM_THREADS says otherwise: measured on a
             # shared two-core machine, two PARDISO threads were 2-4x slower than
             # one whenever other work held a core (threads spin on each other).
@@ -197,7 +208,7 @@ class SymbolicCholesky:
         self._keys = rows.astype(np.int64) * n + U.indices
         self._ia = U.indptr.astype(np.int32)
         self._ja = U.indices.astype(np.int32)
-        self._a = np.ones(U.nnz)
+        self._a = _aligned(np.ones(U.nnz))
         self._lib = lib
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
@@ -266,7 +277,7 @@ class SymbolicCholesky:
             raise FacerigError(f"expected {self.upper.nnz} values, got shape {a.shape}")
         if not np.isfinite(a).all():
             raise FacerigError("matrix has non-finite entries")
-        self._a = a.copy()
+        self._a = _aligned(a)
         try:
             self._call(22)
         except FacerigError as e:
@@ -331,10 +342,14 @@ class PardisoFactor:
         b = _check_rhs(rhs, self.n)
         if b.ndim == 2 and b.shape[1] == 0:
             return b.copy()
-        B = np.asfortranarray(b.reshape(self.n, -1))
-        X = np.zeros_like(B)
-        # One right-hand side per call: measured on the ICT head, PARDISO's
-        # multi-column solve took 4x the time of solving the columns in turn.
+        B = b.reshape(self.n, -1)
+        X = np.empty_like(B)
+        # One right-hand side per call, through aligned buffers (see _mkl):
+        # measured on the ICT head, PARDISO's multi-column solve took 4x the
+        # time of solving the columns in turn.
+        col, out = _aligned(np.zeros(self.n)), _aligned(np.zeros(self.n))
         for j in range(B.shape[1]):
-            s._call(33, B[:, j], X[:, j], 1)
-        return np.ascontiguousarray(X).reshape(b.shape)
+            col[:] = B[:, j]
+            s._call(33, col, out, 1)
+            X[:, j] = out
+        return X.reshape(b.shape)

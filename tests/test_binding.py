@@ -211,3 +211,24 @@ def test_face_rig_edit_adds_a_curve_and_poses_as_built_in_one_go():
     if rig.binding.symbolic is not None:
         assert rig.binding.symbolic.analyses == 1 and rig.binding.revision == 1
     assert "cheek" in [c.name for c in rig.graph.nodes["mover"].mover.curvenet.curves]
+
+
+def test_solves_are_bit_identical_whatever_the_alignment():
+    # MKL's loops take alignment-dependent paths; the solver hands it aligned
+    # copies, so a solve does not depend on where numpy put the arrays.
+    if not pardiso_available():
+        pytest.skip("MKL's PARDISO is not available")
+    mesh = _two_parts()
+    binding = Binding(mesh, _net(mesh))
+    rhs = np.random.default_rng(3).standard_normal((mesh.n_points, 3))
+    s = binding.symbolic
+    values = s.values(binding.A)
+    out = []
+    for shift in range(4):
+        v = np.zeros(len(values) + shift)[shift:]
+        v[:] = values
+        r = np.zeros(rhs.size + shift)[shift:].reshape(rhs.shape)
+        r[:] = rhs
+        out.append(s.factorize(v).solve(r))
+    assert all(np.array_equal(out[0], x) for x in out[1:])
+    np.testing.assert_allclose(binding.A @ out[0], rhs, atol=1e-9)
