@@ -36,7 +36,7 @@ from facerig.binding import Binding
 from facerig.solver import ORDERINGS, SymbolicCholesky, pardiso_available
 
 from .cases import RESULTS, ROOT, load_case, template_net
-from .timing import machine, progress, timed
+from .timing import interleaved, machine, progress, timed
 
 
 def _longest(net):
@@ -115,6 +115,23 @@ def orderings(binding, repeat: int) -> dict:
     return out
 
 
+def solve_costs(binding, repeat: int) -> dict:
+    """Bare solves on the binding's factor against a cholespy factor of the same matrix.
+
+    (N, 4) is the parametrization's solve, (N, 9) + (N, 3) the Profile
+    Mover's per frame; interleaved, medians of seconds.
+    """
+    from facerig.solver import SparseCholesky
+    rng = np.random.default_rng(0)
+    n = binding.mesh.n_points
+    R4, R9, R3 = (rng.standard_normal((n, k)) for k in (4, 9, 3))
+    ours, ref = binding.factor, SparseCholesky(binding.A)
+    paths = {"ours 4": lambda: ours.solve(R4), "cholespy 4": lambda: ref.solve(R4),
+             "ours 9+3": lambda: (ours.solve(R9), ours.solve(R3)),
+             "cholespy 9+3": lambda: (ref.solve(R9), ref.solve(R3))}
+    return interleaved(paths, repeat)
+
+
 def measure(size: str = "ict", repeat: int | None = None) -> dict:
     """Time the structural edits, a full rebind and igl.harmonic (module docstring)."""
     label, mesh, landmarks = load_case(size)
@@ -147,7 +164,9 @@ def measure(size: str = "ict", repeat: int | None = None) -> dict:
            "analyses_before": analyses,
            "analyses_after": binding.symbolic.analyses if binding.symbolic is not None else None,
            "factorizations": binding.symbolic.factorizations if binding.symbolic is not None else None,
-           "orderings": orderings(binding, 2 if n < 200_000 else 1)}
+           "orderings": orderings(binding, 2 if n < 200_000 else 1),
+           # cholespy's own factorization at 400k takes ~7 s: compared below that size.
+           "solves": solve_costs(binding, 15) if n < 200_000 else {}}
     return out
 
 
@@ -192,6 +211,16 @@ def markdown(results: list[dict]) -> str:
                  if k in o else "— | — | —" for k in ("mindegree", "metis")]
         lines.append(f"| {r['label']} | {r['backend']} ({r['ordering']}) | "
                      f"{r['analyses_after']} / {r['factorizations']} | {cells[0]} | {cells[1]} |")
+    lines += ["", "Bare solves on the binding's factor (PARDISO, one column per call) against a "
+              "cholespy factor of the same matrix, interleaved; ms. (N, 4) is the parametrization's "
+              "solve, (N, 9) + (N, 3) the Profile Mover's per frame.", "",
+              "| mesh | ours (N, 4) | cholespy (N, 4) | ours (N, 9) + (N, 3) | cholespy (N, 9) + (N, 3) |",
+              "|---|---:|---:|---:|---:|"]
+    for r in results:
+        t = r.get("solves") or {}
+        if t:
+            lines.append(f"| {r['label']} | {_ms(t['ours 4'])} | {_ms(t['cholespy 4'])} | "
+                         f"{_ms(t['ours 9+3'])} | {_ms(t['cholespy 9+3'])} |")
     return "\n".join(lines) + "\n"
 
 

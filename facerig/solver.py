@@ -104,6 +104,7 @@ def _check_rhs(rhs, n: int) -> np.ndarray:
 
 _MKL = None
 _MKL_DOMAIN_PARDISO = 4
+_MKL_THREADING_SEQUENTIAL = 1
 
 
 def _aligned(a: np.ndarray) -> np.ndarray:
@@ -137,6 +138,11 @@ def _mkl():
             # shared two-core machine, two PARDISO threads were 2-4x slower than
             # one whenever other work held a core (threads spin on each other).
             threads = int(os.environ.get("MKL_NUM_THREADS", "1") or 1)
+            if threads == 1:
+                # MKL otherwise picks its threading layer from the runtimes already
+                # loaded (pymeshlab brings libgomp and TBB), and PARDISO's results
+                # then differ in the last bits with the import order.
+                lib.MKL_Set_Threading_Layer(ctypes.c_int(_MKL_THREADING_SEQUENTIAL))
             lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(threads), ctypes.c_int(_MKL_DOMAIN_PARDISO))
             _MKL = lib
         except Exception:  # no MKL wheel for this platform: the cholespy fallback is used
