@@ -18,6 +18,12 @@ from .errors import CurvenetError
 from .spline import CatmullRom
 
 
+#: Most samples per mean edge length, and most samples in all (bounds for
+#: values read from files: a density of a million would exhaust memory).
+MAX_DENSITY = 1000.0
+MAX_SAMPLES = 2_000_000
+
+
 @dataclass(frozen=True)
 class Raster:
     """A rasterized curvenet.
@@ -90,24 +96,35 @@ def rasterize(net: Curvenet, density: float = 5.0, cache: dict | None = None) ->
     """
     if not net.curves:
         raise CurvenetError("the curvenet has no curves to rasterize")
-    if not (np.isfinite(density) and density > 0):
-        raise CurvenetError(f"density must be a positive number, got {density!r}")
+    if not (np.isfinite(density) and 0 < density <= MAX_DENSITY):
+        raise CurvenetError(f"density must be a number in (0, {MAX_DENSITY}] samples per mean edge, "
+                            f"got {density!r}")
     mean_edge = net.mesh.mean_edge_length()
     X = net.rest_positions
     rows, cols, vals, curve_of, params, slices = [], [], [], [], [], []
     start = 0
     fresh = {}
+    planned = []
     for k, c in enumerate(net.curves):
         key = curve_key(net, k, X)
         hit = cache.get(key) if cache is not None else None
+        spline = None
         if hit is None:
             spline = CatmullRom(X[c.points], closed=c.closed, name=c.name)
             count = max(ceil(density * spline.length() / mean_edge), 2 if not c.closed else 3)
             if not c.closed:
                 count += 1          # both ends are samples
+        else:
+            count = len(hit[0])
+        planned.append((key, hit, spline, count))
+    total = sum(p[3] for p in planned)
+    if not total <= MAX_SAMPLES:
+        raise CurvenetError(f"density {density!r} gives {total:.3g} samples, more than {MAX_SAMPLES}")
+    for k, (key, hit, spline, count) in enumerate(planned):
+        if hit is None:
             s = spline.arclength_parameters(count)
             idx, w = spline.stencil(s)
-            hit = (s, np.asarray(c.points)[idx].ravel(), w.ravel())
+            hit = (s, np.asarray(net.curves[k].points)[idx].ravel(), w.ravel())
         fresh[key] = hit
         s, gidx, w = hit
         count = len(s)
