@@ -122,8 +122,7 @@ def _mkl():
     global _MKL
     if _MKL is None:
         try:
-            from pypardiso.pardiso_wrapper import PyPardisoSolver
-            lib = PyPardisoSolver().libmkl
+            lib = _load_mkl_rt()
             P, i32 = ctypes.POINTER, ctypes.c_int32
             lib.pardiso.argtypes = [P(ctypes.c_int64), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
@@ -148,6 +147,20 @@ def _mkl():
         except Exception:  # no MKL wheel for this platform: the cholespy fallback is used
             _MKL = False
     return _MKL or None
+
+
+def _load_mkl_rt():
+    # The mkl wheel puts mkl_rt in the environment's lib/; look there first
+    # (pypardiso's own search runs ldconfig and globs the whole tree: ~1 s).
+    import glob
+    import sys
+    for path in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len):
+        try:
+            return ctypes.CDLL(path)
+        except OSError:
+            pass
+    from pypardiso.pardiso_wrapper import PyPardisoSolver
+    return PyPardisoSolver().libmkl
 
 
 def pardiso_available() -> bool:
