@@ -118,7 +118,7 @@ def _aligned(a: np.ndarray) -> np.ndarray:
 
 
 def _mkl():
-    """MKL's runtime library, located by pypardiso's search (None if it does not load)."""
+    """MKL's runtime library, set up for PARDISO (None if it does not load here)."""
     global _MKL
     if _MKL is None:
         try:
@@ -164,7 +164,10 @@ def _load_mkl_rt():
 
 
 def pardiso_available() -> bool:
-    """Whether MKL's PARDISO loads here (else :func:`symbolic` falls back to cholespy)."""
+    """Whether MKL's PARDISO is used here (else a binding falls back to cholespy).
+
+    ``FACERIG_SOLVER=cholespy`` in the environment chooses cholespy anyway.
+    """
     return _mkl() is not None and os.environ.get("FACERIG_SOLVER", "") != "cholespy"
 
 
