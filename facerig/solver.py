@@ -33,7 +33,7 @@ from cholespy import CholeskySolverD, MatrixType
 from .errors import FacerigError
 
 #: PARDISO's fill-reducing orderings (iparm[1]): minimum degree, METIS nested dissection.
-ORDERINGS = {"amd": 0, "metis": 2}
+ORDERINGS = {"mindegree": 0, "metis": 2}
 
 
 class SparseCholesky:
@@ -104,28 +104,44 @@ def _check_rhs(rhs, n: int) -> np.ndarray:
 
 _MKL = None
 _MKL_DOMAIN_PARDISO = 4
-_MKL_CBWR_AUTO, _MKL_CBWR_STRICT = 2, 0x10000
+_MKL_THREADING_SEQUENTIAL = 1
+
+
+def _aligned(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 copy of ``a`` starting on a 64-byte boundary."""
+    a = np.asarray(a, dtype=np.float64)
+    buf = np.empty(a.size + 8, dtype=np.float64)
+    start = (-buf.ctypes.data % 64) // 8
+    out = buf[start:start + a.size].reshape(a.shape)
+    out[...] = a
+    return out
 
 
 def _mkl():
-    """MKL's runtime library, located by pypardiso's search (None if it does not load)."""
+    """MKL's runtime library, set up for PARDISO (None if it does not load here)."""
     global _MKL
     if _MKL is None:
         try:
-            from pypardiso.pardiso_wrapper import PyPardisoSolver
-            lib = PyPardisoSolver().libmkl
+            lib = _load_mkl_rt()
             P, i32 = ctypes.POINTER, ctypes.c_int32
             lib.pardiso.argtypes = [P(ctypes.c_int64), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, P(i32), P(i32), P(i32), P(i32), P(i32), P(i32),
                                     ctypes.c_void_p, ctypes.c_void_p, P(i32)]
             lib.pardiso.restype = None
-            # Bit-identical results whatever the arrays' alignment (MKL picks
-            # code paths by alignment otherwise): must precede other MKL calls.
-            lib.MKL_CBWR_Set(ctypes.c_int(_MKL_CBWR_AUTO | _MKL_CBWR_STRICT))
+            # Bit-identical results from run to run: one thread, and every array
+            # handed to PARDISO 64-byte aligned (``_aligned``), since MKL's
+            # loops take alignment-dependent paths. MKL's own reproducibility
+            # modes (MKL_CBWR_Set, AUTO or STRICT) made solves 4-15x slower
+            # (measured on ICT), so they are not used.
             # One thread unless MKL_NUM_THREADS says otherwise: measured on a
             # shared two-core machine, two PARDISO threads were 2-4x slower than
             # one whenever other work held a core (threads spin on each other).
             threads = int(os.environ.get("MKL_NUM_THREADS", "1") or 1)
+            if threads == 1:
+                # MKL otherwise picks its threading layer from the runtimes already
+                # loaded (pymeshlab brings libgomp and TBB), and PARDISO's results
+                # then differ in the last bits with the import order.
+                lib.MKL_Set_Threading_Layer(ctypes.c_int(_MKL_THREADING_SEQUENTIAL))
             lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(threads), ctypes.c_int(_MKL_DOMAIN_PARDISO))
             _MKL = lib
         except Exception:  # no MKL wheel for this platform: the cholespy fallback is used
@@ -133,8 +149,25 @@ def _mkl():
     return _MKL or None
 
 
+def _load_mkl_rt():
+    # The mkl wheel puts mkl_rt in the environment's lib/; look there first
+    # (pypardiso's own search runs ldconfig and globs the whole tree: ~1 s).
+    import glob
+    import sys
+    for path in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len):
+        try:
+            return ctypes.CDLL(path)
+        except OSError:
+            pass
+    from pypardiso.pardiso_wrapper import PyPardisoSolver
+    return PyPardisoSolver().libmkl
+
+
 def pardiso_available() -> bool:
-    """Whether MKL's PARDISO loads here (else :func:`symbolic` falls back to cholespy)."""
+    """Whether MKL's PARDISO is used here (else a binding falls back to cholespy).
+
+    ``FACERIG_SOLVER=cholespy`` in the environment chooses cholespy anyway.
+    """
     return _mkl() is not None and os.environ.get("FACERIG_SOLVER", "") != "cholespy"
 
 
@@ -146,7 +179,7 @@ class SymbolicCholesky:
     pattern : scipy.sparse matrix
         Symmetric N×N; its stored entries (explicit zeros included) are the
         pattern. Every diagonal entry must be stored.
-    ordering : {"metis", "amd"}
+    ordering : {"metis", "mindegree"}
         Fill-reducing ordering (METIS nested dissection or minimum degree).
 
     Attributes
@@ -183,7 +216,8 @@ class SymbolicCholesky:
         n = P.shape[0]
         if P.shape != (n, n):
             raise FacerigError(f"matrix must be square, got {P.shape}")
-        U = sp.triu(P, format="csr")
+        # Most callers pass the upper triangle already (sorted, no duplicates): keep it as is.
+        U = P if _is_sorted_upper(P) else sp.triu(P, format="csr")
         U.sum_duplicates()
         U.sort_indices()
         rows = np.repeat(np.arange(n), np.diff(U.indptr))
@@ -196,7 +230,7 @@ class SymbolicCholesky:
         self._keys = rows.astype(np.int64) * n + U.indices
         self._ia = U.indptr.astype(np.int32)
         self._ja = U.indices.astype(np.int32)
-        self._a = np.ones(U.nnz)
+        self._a = _aligned(np.ones(U.nnz))
         self._lib = lib
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
@@ -265,7 +299,7 @@ class SymbolicCholesky:
             raise FacerigError(f"expected {self.upper.nnz} values, got shape {a.shape}")
         if not np.isfinite(a).all():
             raise FacerigError("matrix has non-finite entries")
-        self._a = a.copy()
+        self._a = _aligned(a)
         try:
             self._call(22)
         except FacerigError as e:
@@ -300,6 +334,11 @@ class SymbolicCholesky:
             pass
 
 
+def _is_sorted_upper(P: sp.csr_matrix) -> bool:
+    rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+    return bool(P.has_canonical_format and (P.indices >= rows).all())
+
+
 class PardisoFactor:
     """One numeric factorization of a :class:`SymbolicCholesky` pattern; solves with it."""
 
@@ -325,10 +364,14 @@ class PardisoFactor:
         b = _check_rhs(rhs, self.n)
         if b.ndim == 2 and b.shape[1] == 0:
             return b.copy()
-        B = np.asfortranarray(b.reshape(self.n, -1))
-        X = np.zeros_like(B)
-        # One right-hand side per call: measured on the ICT head, PARDISO's
-        # multi-column solve took 4x the time of solving the columns in turn.
+        B = b.reshape(self.n, -1)
+        X = np.empty_like(B)
+        # One right-hand side per call, through aligned buffers (see _mkl):
+        # measured on the ICT head, PARDISO's multi-column solve took 4x the
+        # time of solving the columns in turn.
+        col, out = _aligned(np.zeros(self.n)), _aligned(np.zeros(self.n))
         for j in range(B.shape[1]):
-            s._call(33, B[:, j], X[:, j], 1)
-        return np.ascontiguousarray(X).reshape(b.shape)
+            col[:] = B[:, j]
+            s._call(33, col, out, 1)
+            X[:, j] = out
+        return X.reshape(b.shape)
