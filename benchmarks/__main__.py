@@ -27,7 +27,9 @@ from .timing import machine, progress
 OTHERS = (("benchmarks.profile_mover", [], "profile_mover.md"),
           ("benchmarks.intersect", [], "intersect.md"),
           ("benchmarks.load", [], "load.md"),
-          ("benchmarks.view", [], "view.md"))
+          ("benchmarks.view", [], "view.md"),
+          ("benchmarks.batch", [], "batch.md"),
+          ("benchmarks.structural", ["--sizes", "ict,100000,400000"], "structural.md"))
 BUDGET = 600.0
 
 

@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-PACKAGES = ("numpy", "scipy", "cholespy", "libigl", "pymeshlab", "usd-core")
+PACKAGES = ("numpy", "scipy", "cholespy", "pypardiso", "mkl", "libigl", "pymeshlab", "usd-core", "numba")
 
 
 def progress(*parts) -> None:
