@@ -70,11 +70,14 @@ class Binding:
         Mesh components that no sample reaches.
     held : (N,) bool
         Points of unreached components (they take the fill value).
-    factor : PardisoFactor or SparseCholesky
-        The numeric factorization of ``L + κBᵀB`` (identity on held points).
+    factor : SparseCholesky
+        The numeric factorization of ``L + κBᵀB`` (identity on held points),
+        cholespy's: its solves are the fastest (a pose makes a dozen).
     symbolic : SymbolicCholesky or None
-        The one symbolic analysis of the pattern (None where MKL's PARDISO
-        is unavailable: cholespy then analyses on every factorization).
+        The one symbolic analysis of the pattern (PARDISO), made at the first
+        structural edit; each edit then refactorizes numerically on it and
+        the maps re-solve on that factor. None where MKL's PARDISO is
+        unavailable: cholespy then analyses on every factorization.
     revision : int
         Bumped each time the binding follows a structural edit of its net;
         objects built from an earlier revision (a Profile Mover) are stale.
@@ -114,22 +117,30 @@ class Binding:
         self._upper_cols = U.indices.astype(np.int64)
         self._L_upper = U.data
         self._upper = U
-        self.symbolic = (SymbolicCholesky(self._structure(U), ordering)
-                         if pardiso_available() else None)
-        # The system's values are laid out in U's order: the analysis must see the same.
-        assert self.symbolic is None or np.array_equal(self.symbolic.upper.indices, U.indices)
+        self._ordering = ordering
+        self._symbolic: SymbolicCholesky | None = None
+        self._use_pardiso = pardiso_available()
         self._locators: dict[tuple, SurfaceLocator] = {}
         self._samples: dict = {}        # per-curve rasterization, reused across edits
         self._projections: dict = {}    # per-curve closest points, reused across edits
         self.revision = 0
-        self._bind()
+        self._bind(edit=False)
 
     @staticmethod
     def _structure(U: sp.csr_matrix) -> sp.csr_matrix:
         # The pattern as stored entries, explicit zeros included (a value of 0 keeps its place).
         return sp.csr_matrix((np.ones(U.nnz), U.indices, U.indptr), shape=U.shape)
 
-    def _bind(self) -> None:
+    @property
+    def symbolic(self) -> SymbolicCholesky | None:
+        """The one symbolic analysis of L's pattern (PARDISO), made on first need; None without MKL."""
+        if self._symbolic is None and self._use_pardiso:
+            self._symbolic = SymbolicCholesky(self._structure(self._upper), self._ordering)
+            # The system's values are laid out in U's order: the analysis must see the same.
+            assert np.array_equal(self._symbolic.upper.indices, self._upper.indices)
+        return self._symbolic
+
+    def _bind(self, edit: bool = True) -> None:
         """Everything that depends on the net's points and curves: S, B, held, the factor."""
         mesh, net = self.mesh, self.curvenet
         version = net.structure_version
@@ -145,9 +156,15 @@ class Binding:
         values = self._system_values(hit, held)
         self._values = values
         self._A = None
-        if self.symbolic is not None:
-            self._factor = self.symbolic.factorize(values)
+        # A pose solves on this factor a dozen times (the Profile Mover's frames), and cholespy's
+        # solves are 2-4x faster than PARDISO's: the first factorization is cholespy's. A
+        # structural edit refactorizes with PARDISO instead, reusing the one analysis, so the
+        # maps re-solve at once; cholespy's factor is then rebuilt only when asked for.
+        if edit and self.symbolic is not None:
+            self._edit_factor = self.symbolic.factorize(values)
+            self._factor = None
         else:
+            self._edit_factor = None
             self._factor = SparseCholesky(self._full(values))
         # Last: a bind that failed is tried again on next use.
         self.structure_version = version
@@ -159,8 +176,8 @@ class Binding:
         rows, cols = v[:, a].ravel(), v[:, b].ravel()
         ww = (w[:, a] * w[:, b]).ravel()
         keep = rows <= cols
-        if self.symbolic is not None:
-            slots = self.symbolic.slots(rows[keep], cols[keep])
+        if self._symbolic is not None:
+            slots = self._symbolic.slots(rows[keep], cols[keep])
         else:
             slots = _slots(self._upper, rows[keep], cols[keep])
         values = self._L_upper + self.kappa * np.bincount(slots, weights=ww[keep],
@@ -219,8 +236,13 @@ class Binding:
                          doc="Mesh components that no sample reaches.")
     held = property(lambda self: (self._sync(), self._held)[1],
                     doc="(N,) bool: points of unreached components.")
-    factor = property(lambda self: (self._sync(), self._factor)[1],
-                      doc="The numeric factorization of the system.")
+    @property
+    def factor(self) -> SparseCholesky:
+        """The numeric factorization of the system (cholespy), for repeated solves."""
+        self._sync()
+        if self._factor is None:
+            self._factor = SparseCholesky(self.A)
+        return self._factor
 
     @property
     def A(self) -> sp.csr_matrix:
@@ -308,7 +330,8 @@ class Binding:
         if self.held.any():
             f = np.asarray(fill, dtype=np.float64)
             rhs[self.held] = f[self.held] if f.ndim and f.shape[0] == self.mesh.n_points else f
-        return self.factor.solve(rhs)
+        # After a structural edit, PARDISO's fresh factor; else cholespy's.
+        return (self._edit_factor if self._edit_factor is not None else self.factor).solve(rhs)
 
 
 def _slots(U: sp.csr_matrix, rows, cols) -> np.ndarray:

@@ -103,18 +103,19 @@ def test_edited_net_equals_net_built_in_one_go(counted):
 
 def test_symbolic_analysis_runs_once_for_every_edit(counted):
     mesh, net, binding, symbolic = counted
-    assert (symbolic.analyses, symbolic.factorizations) == (1, 1)
+    # The first factorization is cholespy's (faster solves for posing); edits refactorize on PARDISO.
+    assert (symbolic.analyses, symbolic.factorizations) == (1, 0)
     edits = _edits(mesh, net)
     for edit in edits.values():
         edit()
         binding.solve(binding.S @ net.weight_matrix())
     assert symbolic.analyses == 1
-    assert symbolic.factorizations == 1 + len(edits)
+    assert symbolic.factorizations == len(edits)
     assert binding.revision == len(edits) and binding.symbolic is symbolic
     # A weight edit refactorizes nothing.
     net.set_weight("u", 0, 0.25)
     binding.solve(binding.S @ net.weight_matrix())
-    assert symbolic.factorizations == 1 + len(edits)
+    assert symbolic.factorizations == len(edits)
 
 
 def test_system_keeps_the_laplacian_pattern(counted):
