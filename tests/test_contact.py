@@ -170,15 +170,16 @@ def test_lip_flags_bad_seams():
 
 
 def test_face_rig_contact_separates_lips_driven_into_each_other():
-    # On the built-in face, a funnel with the jaw closed drives lip skin into
-    # lip skin (26 faces cross); the contact node (the rig's output) removes it.
+    # On the built-in face, mouth_close with the jaw closed drives the lower lip
+    # up into the upper (54 faces cross at 0.15); the contact node removes it.
+    # (The funnel did, before it turned the lips out instead of driving them together.)
     from rigs import default_face, default_landmarks
     from rigs.face import build
     mesh = default_face(3000)
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
     skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
-    rig.pose(funnel=1.0)
+    rig.pose(mouth_close=0.15)
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
     assert before > 20 and after < 0.5 * before
@@ -232,7 +233,9 @@ def test_compiled_rays_match_libigl_trees(lips):
     face = default_face(3000)
     rig = build(face, default_landmarks(face), untangle=False)
     c = rig.graph.nodes["contact"].contact
-    for pose in ({"funnel": 1.0}, {"funnel": 0.8, "jaw_side": 0.5}, {"funnel": 1.0, "smile_l": 0.6}):
+    # Poses that drive the lips into each other (mouth_close with the jaw shut).
+    for pose in ({"mouth_close": 0.15}, {"mouth_close": 0.12, "jaw_side": 0.5},
+                 {"mouth_close": 0.15, "smile_l": 0.6}):
         rig.pose(**pose)
         cases.append((c, rig.graph.get("out.points"), rig.frame.half_width))
     moved = 0
