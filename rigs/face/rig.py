@@ -46,8 +46,6 @@ LIP_CONTROLS = (
     "mouth_close", "roll_upper", "roll_lower", "shrug_upper", "shrug_lower",
     "press_l", "press_r", "dimple_l", "dimple_r",
 )
-#: Controls that run both ways (−1 … 1); the others run 0 … 1.
-TWO_WAY = ("mouth_side", "roll_upper", "roll_lower")
 
 CONTROLS = [
     Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 20° at 1)"),
@@ -229,8 +227,8 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         "lips_part": vec(U - D, 0.12 * ey),
         # A lip rolling in turns about its root: the seam goes back into the
         # mouth, the border comes down (up, for the lower lip) over it.
-        "roll_upper": vec(U * (1 - bump), [0.0, 0.05, -0.22]) + vec(up * bump * surf, [0.0, -0.14, -0.10]),
-        "roll_lower": vec(D * (1 - bump), [0.0, -0.05, -0.22]) + vec((1 - up) * bump * surf, [0.0, 0.14, -0.10]),
+        "roll_upper": vec(U * (1 - bump), [0.0, 0.06, -0.27]) + vec(up * bump * surf, [0.0, -0.18, -0.12]),
+        "roll_lower": vec(D * (1 - bump), [0.0, -0.06, -0.27]) + vec((1 - up) * bump * surf, [0.0, 0.18, -0.12]),
         "shrug_upper": vec(Uc, [0.0, 0.12, 0.10]),
         # The lower shrug is the chin pad pushing the lower lip up and out; it
         # carries the upper lip with it at the seam, so the lips do not drive into
