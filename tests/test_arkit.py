@@ -99,3 +99,38 @@ def test_sides_mirror_and_blend(face):
         assert n[P[:, 0] > 0].sum() > 1.5 * n[P[:, 0] < 0].sum(), left
     both = face.pose_arkit({"mouthPress_L": 1.0, "MouthPressRight": 1.0, "EyeBlinkLeft": 1.0})
     assert np.allclose(both, face.pose(lip_press=1.0), atol=1e-9 * face.mesh.bounding_box_diagonal())
+
+
+def test_new_controls_move_the_way_their_names_say(face):
+    import numpy as np
+    fr, a = face.frame, face.frame.half_width
+    up = np.asarray(face.metadata["seam_upper"])[1:-1]
+    lo = np.asarray(face.metadata["seam_lower"])[1:-1]
+    mid_u, mid_l = up[len(up) // 2], lo[len(lo) // 2]
+    left = face.metadata["seam_upper"][-1]          # the left corner (+x)
+    rest = fr.to_local(face.mesh.points)
+
+    def moved(**values):
+        return (fr.to_local(face.pose(**values)) - rest) / a
+
+    # Sealed lips over an open jaw: the lower lip comes back up to the upper.
+    gap = lambda P: fr.to_local(P[mid_u])[1] - fr.to_local(P[mid_l])[1]  # noqa: E731
+    rest_gap = gap(face.mesh.points)
+    assert gap(face.pose(jaw_open=1.0)) - rest_gap > 0.5 * a
+    assert abs(gap(face.pose_expression("mouthClose")) - rest_gap) < 0.1 * a
+    # Rolling a lip in takes its seam back into the mouth; out, forward.
+    assert moved(roll_upper=1.0)[mid_u, 2] < -0.1 and moved(roll_upper=-1.0)[mid_u, 2] > 0.1
+    assert moved(roll_lower=1.0)[mid_l, 2] < -0.1 and abs(moved(roll_lower=1.0)[mid_u]).max() < 0.05
+    # The lower shrug lifts the lower lip and carries the upper with it at the seam.
+    d = moved(shrug_lower=1.0)
+    assert d[mid_l, 1] > 0.05 and abs(d[mid_l, 1] - d[mid_u, 1]) < 0.02
+    assert moved(shrug_upper=1.0)[mid_u, 1] > 0.05
+    # A dimple pulls its corner back into the cheek; a smile lifts it and takes it back too.
+    assert moved(dimple_l=1.0)[left, 2] < -0.1 and abs(moved(dimple_l=1.0)[left, 1]) < 0.1
+    s = moved(smile_l=1.0)
+    assert s[left, 1] > 0.2 and s[left, 2] < -0.2 and s[mid_u, 1] > 0.02
+    # The two presses are the whole press.
+    face.pose(press_l=1.0, press_r=1.0)
+    both = np.array(face.graph.get("poser.control_points"))
+    face.pose(lip_press=1.0)
+    assert abs(both - face.graph.get("poser.control_points")).max() < 1e-12
