@@ -253,7 +253,9 @@ def read_mesh(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     at the same position (neither is dropped or merged). OBJ, OFF and USD
     faces keep the file's corner order; PLY faces come from pymeshlab, which
     may start a polygon at another corner (same cycle, same orientation).
-    OBJ texture and normal indices (``f v/vt/vn``) are ignored.
+    OBJ ``vt``, ``vn``, ``usemtl``, ``g``, ``o`` and ``mtllib`` and USD
+    ``primvars:st``, normals, ``GeomSubset`` families and ``subdivisionScheme``
+    are kept in the mesh's :attr:`~facerig.mesh.PolyMesh.surface`.
 
     Parameters
     ----------
@@ -542,8 +544,10 @@ def _read_obj(path: Path) -> PolyMesh:
     if bad.any():
         line, text = _line_of(data, _V_LINE, int(np.flatnonzero(bad)[0]))
         raise MeshError(f"{path}, line {line}: non-finite coordinate in {text!r}")
-    counts, indices = _obj_faces(path, data, _F_LINE.findall(data), len(points))
-    return PolyMesh(points, counts, indices)
+    frows = _F_LINE.findall(data)
+    counts, indices = _obj_faces(path, data, frows, len(points))
+    surface = _obj_surface(path, data, frows, counts)
+    return PolyMesh(points, counts, indices, surface=surface)
 
 
 def _obj_points(path: Path, data: bytes, vrows: list[bytes]) -> np.ndarray:
@@ -606,6 +610,195 @@ def _obj_faces(path: Path, data: bytes, frows: list[bytes], n_points: int) -> tu
         raise MeshError(f"{path}, line {line}: face refers to a point that does not exist "
                         f"(the file has {n_points} points): {text!r}")
     return counts, idx
+
+
+# -- OBJ surface data: vt, vn, usemtl, g, o, mtllib -------------------------
+
+_VT_LINE = re.compile(rb"^vt[ \t]+([^\n]*)", re.M)
+_VN_LINE = re.compile(rb"^vn[ \t]+([^\n]*)", re.M)
+_STATEMENT = re.compile(rb"^(usemtl|g|o)(?:[ \t]+([^\n]*?))?[ \t\r]*$", re.M)
+_MTLLIB = re.compile(rb"^mtllib[ \t]+([^\n]*?)[ \t\r]*$", re.M)
+_OBJ_KIND = {b"usemtl": "material", b"g": "group", b"o": "object"}
+
+
+def _obj_table(path: Path, data: bytes, pattern: re.Pattern, width: int, what: str) -> np.ndarray:
+    """The ``vt`` (width 2) or ``vn`` (width 3) rows; a short ``vt`` gets v = 0."""
+    rows = pattern.findall(data)
+    if not rows:
+        return np.zeros((0, width))
+    values = _numbers(b"\n".join(rows), np.float64)
+    if values is not None and values.size == width * len(rows):
+        out = values.reshape(-1, width)
+    else:
+        out = np.zeros((len(rows), width))
+        for k, r in enumerate(rows):
+            try:
+                vals = [float(x) for x in r.split()[:width]]
+            except ValueError:
+                vals = []
+            if not vals or (width == 3 and len(vals) < 3):
+                line, text = _line_of(data, pattern, k)
+                raise MeshError(f"{path}, line {line}: unreadable {what} in {text!r}")
+            out[k, :len(vals)] = vals
+    bad = ~np.isfinite(out).all(axis=1)
+    if bad.any():
+        line, text = _line_of(data, pattern, int(np.flatnonzero(bad)[0]))
+        raise MeshError(f"{path}, line {line}: non-finite {what} in {text!r}")
+    return out
+
+
+def _obj_corner_fields(frows: list[bytes], n_corners: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Per corner the raw ``vt`` and ``vn`` indices (0 where a corner has none), or None if no corner has any."""
+    blob = b"\n".join(frows)
+    slashes, doubles = blob.count(b"/"), blob.count(b"//")
+    if slashes == 0:
+        return None, None
+    # The common files use one corner form throughout: parse those in one call.
+    if doubles == 0 and slashes == n_corners:                       # v/vt
+        a = _numbers(blob.replace(b"/", b" "), np.int64)
+        if a is not None and a.size == 2 * n_corners:
+            return a.reshape(-1, 2)[:, 1], None
+    if doubles == 0 and slashes == 2 * n_corners:                   # v/vt/vn
+        a = _numbers(blob.replace(b"/", b" "), np.int64)
+        if a is not None and a.size == 3 * n_corners:
+            a = a.reshape(-1, 3)
+            return a[:, 1], a[:, 2]
+    if doubles == n_corners and slashes == 2 * n_corners:           # v//vn
+        a = _numbers(blob.replace(b"//", b" "), np.int64)
+        if a is not None and a.size == 2 * n_corners:
+            return None, a.reshape(-1, 2)[:, 1]
+    # Mixed forms: corner by corner (0 marks a missing field).
+    vt = np.zeros(n_corners, np.int64)
+    vn = np.zeros(n_corners, np.int64)
+    for k, tok in enumerate(blob.split()):
+        parts = tok.split(b"/")
+        try:
+            if len(parts) > 1 and parts[1]:
+                vt[k] = int(parts[1])
+            if len(parts) > 2 and parts[2]:
+                vn[k] = int(parts[2])
+        except ValueError:
+            vt[k] = vn[k] = 0
+    return (vt if vt.any() else None), (vn if vn.any() else None)
+
+
+def _obj_resolve(path: Path, data: bytes, raw: np.ndarray, table_pattern: re.Pattern, n_table: int,
+                 counts: np.ndarray, what: str) -> np.ndarray | None:
+    """0-based table indices from OBJ's 1-based (or negative, relative) ones; None if some corner lacks one."""
+    corner_face = np.repeat(np.arange(len(counts)), counts)
+    if (raw == 0).any():
+        k = int(corner_face[np.flatnonzero(raw == 0)[0]])
+        line, _ = _line_of(data, _F_LINE, k)
+        warnings.warn(f"{path}, line {line}: some face corners have no {what} index; "
+                      f"the mesh's {what}s are dropped", stacklevel=4)
+        return None
+    if (raw < 0).any():
+        tpos = np.array([m.start() for m in table_pattern.finditer(data)])
+        fpos = np.array([m.start() for m in _F_LINE.finditer(data)])
+        seen = np.searchsorted(tpos, fpos)[corner_face]
+        idx = np.where(raw > 0, raw - 1, seen + raw)
+    else:
+        idx = raw - 1
+    bad = (idx < 0) | (idx >= n_table)
+    if bad.any():
+        k = int(corner_face[np.flatnonzero(bad)[0]])
+        line, text = _line_of(data, _F_LINE, k)
+        raise MeshError(f"{path}, line {line}: face refers to a {what} that does not exist "
+                        f"(the file has {n_table}): {text!r}")
+    return idx
+
+
+def _obj_face_sets(data: bytes, n_faces: int) -> dict:
+    """``usemtl``, ``g`` and ``o`` as per-face labels (a bare statement: none)."""
+    from .surface import FaceLabels
+    found = {kind: [] for kind in _OBJ_KIND.values()}
+    for m in _STATEMENT.finditer(data):
+        name = (m.group(2) or b"").decode("utf-8", errors="replace").strip()
+        found[_OBJ_KIND[m.group(1)]].append((m.start(), name))
+    if not any(found.values()):
+        return {}
+    fpos = np.array([m.start() for m in _F_LINE.finditer(data)], dtype=np.int64)
+    sets = {}
+    for kind, stmts in found.items():
+        if not stmts:
+            continue
+        names: list[str] = []
+        code = []
+        for _, name in stmts:
+            if not name:
+                code.append(-1)
+                continue
+            if name not in names:
+                names.append(name)
+            code.append(names.index(name))
+        pos = np.array([p for p, _ in stmts], dtype=np.int64)
+        j = np.searchsorted(pos, fpos) - 1
+        index = np.where(j >= 0, np.asarray(code, dtype=np.int64)[np.maximum(j, 0)], -1)
+        if (index >= 0).any():
+            used = np.unique(index[index >= 0])
+            # Names no face uses (a usemtl right before another) are left out.
+            remap = np.full(len(names), -1, dtype=np.int64)
+            remap[used] = np.arange(len(used))
+            sets[kind] = FaceLabels(tuple(names[k] for k in used), np.where(index >= 0, remap[index], -1))
+    return sets
+
+
+def _obj_surface(path: Path, data: bytes, frows: list[bytes], counts: np.ndarray):
+    """UVs, normals, face sets and material libraries of an OBJ (see :mod:`facerig.surface`)."""
+    from .surface import Surface
+    n_corners = int(counts.sum())
+    kw: dict = {}
+    raw_vt, raw_vn = _obj_corner_fields(frows, n_corners) if frows else (None, None)
+    for raw, pattern, width, what, table, idx in (
+            (raw_vt, _VT_LINE, 2, "texture coordinate", "uvs", "uv_indices"),
+            (raw_vn, _VN_LINE, 3, "normal", "normals", "normal_indices")):
+        if raw is None:
+            continue
+        values = _obj_table(path, data, pattern, width, what)
+        resolved = _obj_resolve(path, data, raw, pattern, len(values), counts, what)
+        if resolved is not None:
+            kw[table], kw[idx] = values, resolved
+    libs = tuple(m.group(1).decode("utf-8", errors="replace") for m in _MTLLIB.finditer(data))
+    return Surface(**kw, face_sets=_obj_face_sets(data, len(counts)), material_libraries=libs)
+
+
+def _obj_name(name: str) -> str:
+    # One statement per line: a name cannot carry a line break.
+    return " ".join(name.split())
+
+
+def _write_obj_surface(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
+    """OBJ with the mesh's surface data: ``mtllib``, ``vt``, ``vn``, ``o``/``g``/``usemtl`` runs."""
+    surf = mesh.surface
+    f.write(b"# written by facerig\n")
+    for lib in surf.material_libraries:
+        f.write(f"mtllib {_obj_name(lib)}\n".encode("utf-8"))
+    f.write(_format_rows("v ", mesh.points, _FLOAT))
+    fields = [mesh.face_indices + 1]
+    if surf.has_uvs:
+        f.write(_format_rows("vt ", surf.uvs, _FLOAT))
+        fields.append(surf.uv_indices + 1)
+    if normals is not None:
+        f.write(_format_rows("vn ", normals, _FLOAT))
+        fields.append(surf.normal_indices + 1)
+    corner = {1: "%d", 2: "%d/%d" if surf.has_uvs else "%d//%d", 3: "%d/%d/%d"}[len(fields)]
+    uniq, inv = np.unique(mesh.face_counts, return_inverse=True)
+    lines = np.array(["f " + " ".join([corner] * c) + "\n" for c in uniq.tolist()], dtype=object)[inv]
+    # Statements go before the first face of each run of equal labels, in
+    # the order o, g, usemtl.
+    before = np.full(mesh.n_faces, "", dtype=object)
+    for kind, prefix in (("object", "o"), ("group", "g"), ("material", "usemtl")):
+        lab = surf.face_sets.get(kind)
+        if lab is None or not mesh.n_faces:
+            continue
+        idx = lab.index
+        starts = np.flatnonzero(np.r_[idx[0] >= 0, idx[1:] != idx[:-1]])
+        for s, i in zip(starts.tolist(), idx[starts].tolist()):
+            text = prefix + " " + _obj_name(lab.names[i]) if i >= 0 else prefix
+            before[s] += text.replace("%", "%%") + "\n"
+    lines = before + lines
+    values = np.stack(fields, axis=1).ravel()
+    f.write(("".join(lines.tolist()) % tuple(values.tolist())).encode("utf-8"))
 
 
 # -- writing --------------------------------------------------------------
@@ -672,7 +865,11 @@ _MESH_WRITERS = {".obj": _write_obj, ".ply": _write_ply, ".off": _write_off}
 def write_mesh(path: str | os.PathLike, mesh: PolyMesh, points=None) -> None:
     """Write a polygon mesh to OBJ, PLY, OFF or USD, atomically.
 
-    Polygons are kept. OBJ and OFF are text with float64 coordinates written
+    Polygons are kept, and so is the mesh's :class:`~facerig.surface.Surface`
+    in OBJ (``mtllib``, ``vt``, ``vn``, ``o``/``g``/``usemtl``) and USD; PLY and
+    OFF hold points and faces only (a warning names what they drop). Normals
+    are written as read when ``points`` is None, otherwise recomputed for
+    ``points`` (:meth:`~facerig.surface.Surface.posed_normals`). OBJ and OFF are text with float64 coordinates written
     exactly (``%.17g``); PLY is binary little-endian with double coordinates;
     USD is a single ``UsdGeomMesh`` (see :func:`facerig.usd.write_mesh_usd`,
     float32 points, ``upAxis`` Y, ``metersPerUnit`` 0.01).
@@ -710,5 +907,24 @@ def write_mesh(path: str | os.PathLike, mesh: PolyMesh, points=None) -> None:
             mesh = mesh.with_points(points)
         except MeshError as e:
             raise MeshError(f"{path}: {e}") from None
+    surf = mesh.surface
+    if ext == ".obj" and not surf.is_empty:
+        normals = None
+        if surf.has_normals:
+            # The input's normals fit its own pose only: another pose gets them recomputed.
+            normals = surf.normals if points is None else surf.posed_normals(mesh, mesh.points)
+        with atomic_write(path, "wb") as f:
+            _write_obj_surface(f, mesh, normals)
+        return
+    if ext != ".obj" and _surface_beyond(surf, ext):
+        warnings.warn(f"{path}: {ext[1:].upper()} output keeps only points and faces; "
+                      f"{_surface_beyond(surf, ext)} are dropped (write OBJ or USD to keep them)", stacklevel=2)
     with atomic_write(path, "wb") as f:
         writer(f, mesh.points, mesh.face_counts, mesh.face_indices)
+
+
+def _surface_beyond(surf, ext: str) -> str:
+    """What of a surface a points-and-faces format cannot hold, as words ('' for nothing)."""
+    lost = [w for w, has in (("UVs", surf.has_uvs), ("normals", surf.has_normals),
+                             ("face sets", bool(surf.face_sets))) if has]
+    return ", ".join(lost)

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshError
+from .surface import Surface
 
 
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -50,6 +51,10 @@ class PolyMesh:
         Number of corners of each face (at least 3).
     face_indices : (sum(face_counts),) array_like of int
         Point index of each face corner, faces one after another.
+    surface : Surface, optional
+        UVs, normals, face sets and subdivision to keep for export
+        (:mod:`facerig.surface`); its per-corner and per-face arrays must
+        fit this mesh.
 
     Raises
     ------
@@ -64,7 +69,7 @@ class PolyMesh:
     (4, 1, 4)
     """
 
-    def __init__(self, points, face_counts, face_indices):
+    def __init__(self, points, face_counts, face_indices, surface: Surface | None = None):
         points = np.array(points, dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != 3:
             raise MeshError(f"points must have shape (N, 3), got {points.shape}")
@@ -106,6 +111,9 @@ class PolyMesh:
         self._counts.flags.writeable = False
         self._indices = indices
         self._indices.flags.writeable = False
+        surface = Surface() if surface is None else surface
+        surface.check(len(counts), indices.size)
+        self._surface = surface
 
     # -- data ---------------------------------------------------------------
 
@@ -123,6 +131,50 @@ class PolyMesh:
     def face_indices(self) -> np.ndarray:
         """(sum(face_counts),) int64 point index per corner (read-only)."""
         return self._indices
+
+    @property
+    def surface(self) -> Surface:
+        """UVs, normals, face sets and subdivision kept for export (possibly empty)."""
+        return self._surface
+
+    def with_surface(self, surface: Surface | None) -> "PolyMesh":
+        """The same mesh with another :class:`~facerig.surface.Surface` (None: none).
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [3], [0, 1, 2])
+        >>> m.with_surface(Surface(uvs=[[0, 0]], uv_indices=[0, 0, 0])).surface.has_uvs
+        True
+        """
+        surface = Surface() if surface is None else surface
+        surface.check(self.n_faces, self._indices.size)
+        out = self.with_points(self._points)
+        out._surface = surface
+        return out
+
+    def keep_faces(self, keep) -> "PolyMesh":
+        """The mesh with only the faces ``keep`` selects; points and surface tables kept.
+
+        Parameters
+        ----------
+        keep : (F,) array_like of bool
+
+        Returns
+        -------
+        PolyMesh
+
+        Examples
+        --------
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [3, 3], [0, 1, 2, 1, 3, 2])
+        >>> m.keep_faces([False, True]).face_indices.tolist()
+        [1, 3, 2]
+        """
+        keep = np.asarray(keep, dtype=bool)
+        if keep.shape != (self.n_faces,):
+            raise MeshError(f"keep must have shape ({self.n_faces},), got {keep.shape}")
+        keep_c = keep[self.corner_face]
+        return PolyMesh(self._points, self._counts[keep], self._indices[keep_c],
+                        surface=self._surface.keep_faces(keep, keep_c))
 
     @property
     def n_points(self) -> int:
@@ -165,6 +217,7 @@ class PolyMesh:
         out._points.flags.writeable = False
         out._counts = self._counts
         out._indices = self._indices
+        out._surface = self._surface
         # Topology does not depend on positions: share what is cached.
         for name in ("face_offsets", "corner_face", "corner_next", "edges", "_edge_keys",
                      "_half_edges", "boundary_loops", "components", "face_components"):
