@@ -20,11 +20,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, Vt
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, Vt
 
 from .errors import CurvenetError, MeshError
 from .io import USD_EXTENSIONS, atomic_path
 from .mesh import PolyMesh
+from .surface import FaceLabels, Surface
 
 __all__ = ["write_animation", "write_mesh_usd", "read_mesh_usd", "check_compliance"]
 
@@ -118,7 +119,7 @@ def _extent(p: np.ndarray, pad: float = 0.0) -> Vt.Vec3fArray:
 
 
 def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curves,
-                 curve_width, fps, meters_per_unit, start_frame, name) -> None:
+                 curve_width, fps, meters_per_unit, start_frame, name, keep_normals: bool = False) -> None:
     """The one USD writer behind :func:`write_mesh_usd` and :func:`write_animation`."""
     path = Path(path)
     _check_usd_path(path)
@@ -151,8 +152,9 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
     geom = UsdGeom.Mesh.Define(stage, f"/{name}/Mesh")
     geom.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(mesh.face_counts.astype(np.int32)))
     geom.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.face_indices.astype(np.int32)))
-    geom.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    geom.CreateSubdivisionSchemeAttr(mesh.surface.subdivision_scheme or UsdGeom.Tokens.none)
     _set_animated(geom.CreatePointsAttr(), geom.CreateExtentAttr(), frames, times, animated)
+    _write_surface(stage, geom, mesh, frames, times, animated, f"/{name}/Materials", keep_normals)
     pv_api = UsdGeom.PrimvarsAPI(geom)
     for map_name, values in maps.items():
         pv = pv_api.CreatePrimvar(f"{_PRIMVAR_NAMESPACE}:{map_name}", Sdf.ValueTypeNames.FloatArray,
@@ -178,6 +180,79 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
             raise MeshError(f"{path}: USD could not write the stage ({e})") from None
         if not ok:
             raise MeshError(f"{path}: USD could not write the stage")
+
+
+#: Subset families for each kind of face set (``materialBind`` is what renderers and DCCs bind by).
+_FAMILY = {"material": UsdShade.Tokens.materialBind, "group": "group", "object": "object"}
+_KIND = {v: k for k, v in _FAMILY.items()}
+#: customData key holding a face set's name as the input spelled it (prim names must be identifiers).
+_NAME_KEY = "facerig:name"
+
+
+def _identifier(name: str, taken: set) -> str:
+    ident = Tf.MakeValidIdentifier(name) if name else "unnamed"
+    out, k = ident, 1
+    while out in taken:
+        out, k = f"{ident}_{k}", k + 1
+    taken.add(out)
+    return out
+
+
+def _write_surface(stage, geom: UsdGeom.Mesh, mesh: PolyMesh, frames: np.ndarray, times, animated: bool,
+                   materials_path: str, keep_normals: bool) -> None:
+    """UVs (``primvars:st``), normals, face sets (GeomSubsets) and one Material per material name."""
+    surf = mesh.surface
+    pv_api = UsdGeom.PrimvarsAPI(geom)
+    if surf.has_uvs:
+        st = pv_api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+        st.Set(Vt.Vec2fArray.FromNumpy(surf.uvs.astype(np.float32)))
+        st.SetIndices(Vt.IntArray.FromNumpy(surf.uv_indices.astype(np.int32)))
+    if surf.has_normals:
+        nv = pv_api.CreatePrimvar("normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
+        nv.SetIndices(Vt.IntArray.FromNumpy(surf.normal_indices.astype(np.int32)))
+        if keep_normals:
+            nv.Set(Vt.Vec3fArray.FromNumpy(surf.normals.astype(np.float32)))
+        else:
+            # The input's normals fit its own pose only: each frame gets them recomputed.
+            per_frame = [surf.posed_normals(mesh, fr).astype(np.float32) for fr in frames]
+            if not animated or len(frames) == 1:
+                nv.Set(Vt.Vec3fArray.FromNumpy(per_frame[0]))
+            if animated:
+                for n, tc in zip(per_frame, times):
+                    nv.Set(Vt.Vec3fArray.FromNumpy(n), tc)
+    taken: set = set()
+    material_names: set = set()
+    materials: dict[str, UsdShade.Material] = {}
+    for kind, lab in surf.face_sets.items():
+        family = _FAMILY[kind]
+        faces = lab.as_dict()
+        for label in lab.names:
+            sub = UsdGeom.Subset.Define(stage, geom.GetPath().AppendChild(_identifier(label, taken)))
+            sub.CreateElementTypeAttr(UsdGeom.Tokens.face)
+            sub.CreateFamilyNameAttr(family)
+            sub.CreateIndicesAttr(Vt.IntArray.FromNumpy(faces[label].astype(np.int32)))
+            sub.GetPrim().SetCustomDataByKey(_NAME_KEY, label)
+            if kind == "material":
+                if label not in materials:
+                    materials[label] = _material(stage, materials_path, label, material_names)
+                UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(materials[label])
+        covered = (lab.index >= 0).all()
+        UsdGeom.Subset.SetFamilyType(geom, family, UsdGeom.Tokens.partition if covered
+                                     else UsdGeom.Tokens.nonOverlapping)
+    if materials:
+        UsdShade.MaterialBindingAPI.Apply(geom.GetPrim())
+
+
+def _material(stage, materials_path: str, label: str, taken: set) -> UsdShade.Material:
+    """A Material with a plain UsdPreviewSurface, so every DCC shows the part in its own slot."""
+    UsdGeom.Scope.Define(stage, materials_path)
+    mat = UsdShade.Material.Define(stage, f"{materials_path}/{_identifier(label, taken)}")
+    mat.GetPrim().SetCustomDataByKey(_NAME_KEY, label)
+    shader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return mat
 
 
 def _set_animated(points_attr, extent_attr, frames: np.ndarray, times, animated: bool, pad: float = 0.0) -> None:
@@ -221,13 +296,14 @@ def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
     -------
     >>> write_mesh_usd("neutral.usdc", mesh, primvars={"u": u})  # doctest: +SKIP
     """
+    keep_normals = points is None
     if points is not None:
         try:
             mesh = mesh.with_points(points)
         except MeshError as e:
             raise MeshError(f"{path}: {e}") from None
     _write_stage(path, mesh, [mesh.points], animated=False, primvars=primvars, curves=None, curve_width=None,
-                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name)
+                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name, keep_normals=keep_normals)
 
 
 def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
@@ -347,9 +423,79 @@ def read_mesh_usd(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
     if pts is None or counts is None or indices is None:
         raise MeshError(f"{where}: the mesh lacks points, faceVertexCounts or faceVertexIndices")
     try:
-        return PolyMesh(np.asarray(pts, dtype=np.float64).reshape(-1, 3), np.asarray(counts), np.asarray(indices))
+        mesh = PolyMesh(np.asarray(pts, dtype=np.float64).reshape(-1, 3), np.asarray(counts), np.asarray(indices))
+        return mesh.with_surface(_read_surface(geom, mesh, where))
     except MeshError as e:
         raise MeshError(f"{where}: {e}") from None
+
+
+def _per_corner(mesh: PolyMesh, values, indices, interpolation: str, what: str, where: str):
+    """A primvar's values and per-corner indices, whatever its interpolation; None if constant."""
+    values = np.asarray(values, dtype=np.float64)
+    n_rows = {UsdGeom.Tokens.faceVarying: mesh.face_indices.size, UsdGeom.Tokens.vertex: mesh.n_points,
+              UsdGeom.Tokens.varying: mesh.n_points, UsdGeom.Tokens.uniform: mesh.n_faces}.get(interpolation)
+    if n_rows is None:
+        return None
+    idx = np.arange(len(values)) if indices is None or len(indices) == 0 else np.asarray(indices, np.int64)
+    if len(idx) != n_rows:
+        raise MeshError(f"{where}: {what} has {len(idx)} {interpolation} entries; the mesh needs {n_rows}")
+    if idx.size and (idx.min() < 0 or idx.max() >= len(values)):
+        raise MeshError(f"{where}: {what} indices name values it does not have ({len(values)})")
+    if interpolation in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        idx = idx[mesh.face_indices]
+    elif interpolation == UsdGeom.Tokens.uniform:
+        idx = idx[mesh.corner_face]
+    return values, idx
+
+
+def _read_surface(geom: UsdGeom.Mesh, mesh: PolyMesh, where: str) -> Surface:
+    """st (or another texCoord2f primvar), normals, face subsets and subdivisionScheme of a mesh prim."""
+    kw: dict = {}
+    pv_api = UsdGeom.PrimvarsAPI(geom)
+    st = pv_api.GetPrimvar("st")
+    if not (st and st.HasAuthoredValue()):
+        st = next((p for p in pv_api.GetPrimvarsWithAuthoredValues()
+                   if p.GetTypeName() in (Sdf.ValueTypeNames.TexCoord2fArray, Sdf.ValueTypeNames.Float2Array,
+                                          Sdf.ValueTypeNames.TexCoord2dArray)), None)
+    if st:
+        got = _per_corner(mesh, st.Get(), st.GetIndices(), st.GetInterpolation(), f"primvar {st.GetName()}", where)
+        if got is not None:
+            kw["uvs"], kw["uv_indices"] = got[0][:, :2], got[1]
+    nv = pv_api.GetPrimvar("normals")
+    if nv and nv.HasAuthoredValue():
+        got = _per_corner(mesh, _first_value(nv.GetAttr()), nv.GetIndices(), nv.GetInterpolation(),
+                          "primvars:normals", where)
+    elif geom.GetNormalsAttr().HasAuthoredValue():
+        got = _per_corner(mesh, _first_value(geom.GetNormalsAttr()), None, geom.GetNormalsInterpolation(),
+                          "normals", where)
+    else:
+        got = None
+    if got is not None:
+        kw["normals"], kw["normal_indices"] = got
+    sets = {}
+    for sub in UsdGeom.Subset.GetAllGeomSubsets(geom):
+        kind = _KIND.get(sub.GetFamilyNameAttr().Get())
+        if kind is None or sub.GetElementTypeAttr().Get() != UsdGeom.Tokens.face:
+            continue
+        faces = np.asarray(sub.GetIndicesAttr().Get() or [], dtype=np.int64)
+        if faces.size and (faces.min() < 0 or faces.max() >= mesh.n_faces):
+            raise MeshError(f"{where}: subset {sub.GetPath().name} names face "
+                            f"{int(faces[(faces < 0) | (faces >= mesh.n_faces)][0])}; the mesh has {mesh.n_faces}")
+        label = sub.GetPrim().GetCustomDataByKey(_NAME_KEY)
+        if not isinstance(label, str):
+            bound = UsdShade.MaterialBindingAPI(sub.GetPrim()).GetDirectBinding().GetMaterialPath()
+            label = bound.name if kind == "material" and not bound.isEmpty else sub.GetPath().name
+        names, index = sets.setdefault(kind, ([], np.full(mesh.n_faces, -1, dtype=np.int64)))
+        if label not in names:
+            names.append(label)
+        index[faces] = names.index(label)
+    kw["face_sets"] = {k: FaceLabels(tuple(n), i) for k, (n, i) in sets.items()}
+    return Surface(**kw, subdivision_scheme=str(geom.GetSubdivisionSchemeAttr().Get()))
+
+
+def _first_value(attr):
+    value = attr.Get(Usd.TimeCode.Default())
+    return attr.Get(Usd.TimeCode.EarliestTime()) if value is None else value
 
 
 # -- compliance -----------------------------------------------------------
