@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, info.
+"""The ``facerig`` command: demo, build, pose, animate, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -20,14 +20,21 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def export_pose(rig, path: Path, points: np.ndarray) -> None:
-    """Write one posed mesh to USD, OBJ or PLY (by extension), atomically."""
+def export_pose(rig, path: Path, points: np.ndarray, curves=None) -> None:
+    """Write one posed mesh to USD, OBJ or PLY (by extension), atomically.
+
+    ``points`` may also be a list of poses (USD only: one time sample each);
+    ``curves`` the posed curvenet's polylines per pose, for USD.
+    """
     from .io import write_mesh
     from .usd import write_animation
+    poses = points if isinstance(points, list) else [points]
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
-        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization))
+        write_animation(path, rig.mesh, poses, primvars=dict(rig.parametrization), curves=curves)
+    elif len(poses) == 1:
+        write_mesh(path, rig.mesh, points=poses[0])
     else:
-        write_mesh(path, rig.mesh, points=points)
+        raise FacerigError(f"{path}: {len(poses)} poses need a USD file (.usda, .usdc, .usd), one time sample each")
 
 
 def cmd_demo(args) -> int:
@@ -105,18 +112,72 @@ def _check_out_extension(path: Path) -> None:
 def cmd_pose(args) -> int:
     from rigs.face import load
     _check_out_extension(Path(args.out))
+    names = args.expression or [None]
+    if len(names) > 1 and Path(args.out).suffix.lower() not in (".usda", ".usdc", ".usd"):
+        raise FacerigError(f"{args.out}: several --expression flags write one USD file (.usda, .usdc, .usd), "
+                           "one time sample per expression")
     rig = load(args.rig)
-    if args.expression:
-        if args.expression not in rig.expressions:
-            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
+    overrides = _parse_set(args.set)
+    poses, nets = [], []
+    for name in names:
+        if name is not None and name not in rig.expressions:
+            raise FacerigError(f"unknown expression {name!r}; expressions: "
                                f"{', '.join(rig.expressions)}")
-        values = dict(rig.expressions[args.expression])
+        values = dict(rig.expressions[name]) if name is not None else {}
+        values.update(overrides)
+        poses.append(np.array(rig.pose(**values)))
+        nets.append(rig.curve_polylines())
+    export_pose(rig, Path(args.out), poses, curves=nets)
+    _progress(f"wrote {args.out}" + (f" ({len(poses)} time samples: {', '.join(names)})" if len(poses) > 1 else ""))
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from rigs.face import load
+    from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
+
+    from .animation import ProgressBar, bake, read_arkit_csv, read_keys
+    from .io import USD_EXTENSIONS
+    from .usd import write_animation
+    out = Path(args.out)
+    if out.suffix.lower() not in USD_EXTENSIONS:
+        raise FacerigError(f"{out}: animate writes USD; use one of {', '.join(USD_EXTENSIONS)}")
+    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
+        raise FacerigError(f"--fps must be positive, got {args.fps:g}")
+    # Read the animation before the (slower) rig, so a bad file fails at once.
+    if args.arkit:
+        take = read_arkit_csv(args.arkit, rename=lambda h: n if (n := canonical_name(h)) in ARKIT else None)
+        if take.ignored:
+            _progress(f"ignoring {len(take.ignored)} columns the face rig does not use: {', '.join(take.ignored)}")
+        fps = args.fps or take.rate
+        start = 1 if args.start is None else args.start
+        rig = load(args.rig)
+        ranges = {n: (c.min, c.max) for n, c in rig.controls.items()}
+        frames = [arkit_controls(w, ranges=ranges) for w in take.sample(fps)]
+        lacking = sorted({k for f in frames for k in f} - set(rig.controls))
+        if lacking:
+            _progress(f"ignoring controls this rig lacks: {', '.join(lacking)}")
+            frames = [{k: v for k, v in f.items() if k in rig.controls} for f in frames]
+        source = f"{args.arkit} ({take.duration:.2f} s at {take.rate:g} fps)"
     else:
-        values = {}
-    values.update(_parse_set(args.set))
-    points = np.array(rig.pose(**values))
-    export_pose(rig, Path(args.out), points)
-    _progress(f"wrote {args.out}")
+        keys = read_keys(args.keys)
+        fps = args.fps or keys.fps
+        start = round(keys.first * fps / keys.fps) if args.start is None else args.start
+        rig = load(args.rig)
+        keys.check(rig.controls)
+        frames = keys.sample(fps, ranges={n: (c.min, c.max) for n, c in rig.controls.items()})
+        source = f"{args.keys} (frames {keys.first:g}-{keys.last:g} at {keys.fps:g} fps)"
+    _progress(f"posing {len(frames)} frames at {fps:g} fps from {source}")
+    bar = ProgressBar(len(frames)) if len(frames) >= 48 else None
+    t0 = time.perf_counter()
+    points, nets = bake(rig, frames, progress=bar.update if bar else None)
+    if bar:
+        bar.close()
+    posed = time.perf_counter() - t0
+    write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=nets, fps=fps,
+                    start_frame=start)
+    _progress(f"wrote {out}: frames {start}-{start + len(frames) - 1}, posed at {len(frames) / posed:.1f} frames/s, "
+              f"written in {time.perf_counter() - t0 - posed:.1f} s")
     return 0
 
 
@@ -158,10 +219,20 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")
-    q.add_argument("--expression")
+    q.add_argument("--expression", action="append",
+                   help="an expression of the rig; give several for one USD with a time sample each")
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
     q.set_defaults(run=cmd_pose)
+    a = sub.add_parser("animate", help="animate a rig from an ARKit / Live Link Face take or keyed curves into USD")
+    a.add_argument("rig")
+    src = a.add_mutually_exclusive_group(required=True)
+    src.add_argument("--arkit", metavar="TAKE.csv", help="ARKit / Live Link Face blendshape CSV")
+    src.add_argument("--keys", metavar="KEYS.json", help='keyed controls {"fps": 24, "controls": {name: [[frame, value], ...]}}')
+    a.add_argument("--out", required=True, help=".usda/.usdc/.usd")
+    a.add_argument("--fps", type=float, help="output frame rate (default: the take's or the keys' own)")
+    a.add_argument("--start", type=int, help="time code of the first frame (default 1, or the first key)")
+    a.set_defaults(run=cmd_animate)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)

@@ -50,6 +50,13 @@ def _frames_array(mesh: PolyMesh, frames) -> np.ndarray:
     n = mesh.n_points
     if isinstance(frames, np.ndarray) and frames.ndim != 3:
         raise MeshError(f"frames must be a (T, {n}, 3) array or a sequence of ({n}, 3) arrays, got shape {frames.shape}")
+    if isinstance(frames, np.ndarray) and frames.dtype == np.float32 and frames.shape[1:] == (n, 3) and len(frames):
+        # A long take baked as float32 (facerig.animation.bake): checked in place, not copied twice.
+        bad = ~np.isfinite(frames).all(axis=2)
+        if bad.any():
+            t, i = (int(v) for v in np.argwhere(bad)[0])
+            raise MeshError(f"frame {t}, point {i} has a non-finite coordinate {frames[t, i].tolist()}")
+        return frames
     frames = list(frames)
     if not frames:
         raise MeshError("no frames to write")

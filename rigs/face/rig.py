@@ -33,6 +33,7 @@ from facerig.errors import FormatError, RigError
 from facerig.graph import Graph, Node, Port, loading, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
+from facerig.surface import Surface
 from facerig.remap import RemapNode, RemapSpline
 from facerig.rig import Control, Rig
 
@@ -386,13 +387,17 @@ class FaceRig(Rig):
         arrays["mesh_face_indices"] = np.asarray(self.mesh.face_indices)
         data["face_rig"] = {"curvenet": self.curvenet.to_json(), "frame": self.frame.to_json(),
                             "kappa": self.binding.kappa, "density": self.binding.density}
+        if not self.mesh.surface.is_empty:
+            # UVs, materials and groups, so exports of poses carry them.
+            data["face_rig"]["surface"] = self.mesh.surface.to_json(arrays, prefix="mesh_surface_")
         return data
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
         try:
             fr = data["face_rig"]
-            mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
+            mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"],
+                            surface=Surface.from_json(fr.get("surface"), arrays))
             net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
             frame = MouthFrame.from_json(fr["frame"])
             kappa, density = float(fr["kappa"]), float(fr["density"])

@@ -167,7 +167,6 @@ def open_mouth(mesh: PolyMesh, seam: LipSeam) -> tuple[PolyMesh, np.ndarray]:
     upper_in[seam.upper[1:-1]] = True
     lower_in = np.zeros(mesh.n_points, dtype=bool)
     lower_in[seam.lower[1:-1]] = True
-    cf = mesh.corner_face
     all_on = np.logical_and.reduceat(on_seam[mesh.face_indices], mesh.face_offsets[:-1])
     has_up = np.logical_or.reduceat(upper_in[mesh.face_indices], mesh.face_offsets[:-1])
     has_lo = np.logical_or.reduceat(lower_in[mesh.face_indices], mesh.face_offsets[:-1])
@@ -177,9 +176,7 @@ def open_mouth(mesh: PolyMesh, seam: LipSeam) -> tuple[PolyMesh, np.ndarray]:
     removed = np.flatnonzero(span)
     if len(removed) == 0:
         return mesh, removed
-    keep = ~span
-    keep_c = keep[cf]
-    return PolyMesh(mesh.points, mesh.face_counts[keep], mesh.face_indices[keep_c]), removed
+    return mesh.keep_faces(~span), removed
 
 
 def check_mouth_open(mesh: PolyMesh, seam: LipSeam, forward: np.ndarray, width: float) -> None:
