@@ -464,3 +464,158 @@ def test_asset_round_trip(tmp_path, ext):
     assert back.n_components == m.n_components
     if ext != ".ply":
         assert np.array_equal(back.face_indices, m.face_indices)
+
+
+# -- surface data: vt, vn, usemtl, g, o, mtllib --------------------------------
+
+from facerig.surface import FaceLabels, Surface  # noqa: E402
+
+SURFACED = """# test
+mtllib parts.mtl
+o head
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 2 0 0
+v 2 1 0
+vt 0 0
+vt 0.5 0
+vt 0.5 1
+vt 0 1
+vt 1 0
+vt 1 1 0
+vn 0 0 1
+vn 0 0 -1
+g skin cheek
+usemtl M Skin
+f 1/1/1 2/2/1 3/3/1 4/4/1
+usemtl teeth%1
+f 2/2/2 5/5/2 6/6/2 3/3/2
+g
+f -5/-5/-1 -2/-2/-1 -1/-1/-1
+"""
+
+
+def test_obj_surface_is_read(tmp_path):
+    m = io.read_mesh(write(tmp_path, "s.obj", SURFACED))
+    s = m.surface
+    assert s.uvs.tolist() == [[0, 0], [0.5, 0], [0.5, 1], [0, 1], [1, 0], [1, 1]]
+    assert s.uv_indices.tolist() == [0, 1, 2, 3, 1, 4, 5, 2, 1, 4, 5]
+    assert s.normal_indices.tolist() == [0] * 4 + [1] * 7
+    assert s.face_sets["material"].names == ("M Skin", "teeth%1")
+    assert s.face_sets["material"].index.tolist() == [0, 1, 1]
+    # A bare `g` ends the group: the last face is in none.
+    assert s.face_sets["group"].names == ("skin cheek",)
+    assert s.face_sets["group"].index.tolist() == [0, 0, -1]
+    assert s.face_sets["object"].index.tolist() == [0, 0, 0]
+    assert s.material_libraries == ("parts.mtl",)
+
+
+def test_obj_surface_round_trip(tmp_path):
+    m = io.read_mesh(write(tmp_path, "s.obj", SURFACED))
+    io.write_mesh(tmp_path / "out.obj", m)
+    back = io.read_mesh(tmp_path / "out.obj")
+    a, b = m.surface, back.surface
+    for name in ("uvs", "uv_indices", "normals", "normal_indices"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for kind in ("material", "group", "object"):
+        assert a.face_sets[kind].names == b.face_sets[kind].names
+        assert np.array_equal(a.face_sets[kind].index, b.face_sets[kind].index)
+    assert b.material_libraries == ("parts.mtl",)
+    text = (tmp_path / "out.obj").read_text()
+    assert "usemtl M Skin\n" in text and "usemtl teeth%1\n" in text and "\ng\n" in text
+
+
+def test_obj_posed_normals_are_recomputed(tmp_path):
+    m = io.read_mesh(write(tmp_path, "s.obj", SURFACED))
+    # Turn the mesh a quarter about x: z normals become -y ones.
+    R = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)
+    io.write_mesh(tmp_path / "posed.obj", m, points=m.points @ R.T)
+    back = io.read_mesh(tmp_path / "posed.obj")
+    n = back.surface.normals[back.surface.normal_indices]
+    # Normal 0 is the first quad's; normal 1 is shared by the second quad and
+    # the triangle, both facing +z at rest (the input's -z was not theirs).
+    assert np.allclose(n, [0, -1, 0])
+    # Unposed, the input's normals are written as they were.
+    io.write_mesh(tmp_path / "rest.obj", m)
+    assert io.read_mesh(tmp_path / "rest.obj").surface.normals[1].tolist() == [0, 0, -1]
+
+
+def test_posed_normals_keep_creases():
+    # A cube whose corners split normals per side: the recomputed normals are the side normals.
+    pts = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    surface = Surface(normals=np.zeros((6, 3)) + [1, 0, 0], normal_indices=np.repeat(np.arange(6), 4))
+    cube = PolyMesh(pts, [4] * 6, np.ravel(quads), surface=surface)
+    rng = np.random.default_rng(1)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q *= np.sign(np.linalg.det(Q))
+    n = surface.posed_normals(cube, 2.5 * pts @ Q.T + 3.0)
+    expected = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float) @ Q.T
+    assert np.allclose(n, expected)
+
+
+def test_obj_vt_index_errors(tmp_path):
+    bad = "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/1 2/1 3/2\n"
+    with pytest.raises(MeshError, match=r"line 5: face refers to a texture coordinate"):
+        io.read_mesh(write(tmp_path, "b.obj", bad))
+    garbled = "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 x\nf 1/1 2/1 3/1\n"
+    with pytest.raises(MeshError, match=r"line 4: unreadable texture coordinate"):
+        io.read_mesh(write(tmp_path, "g.obj", garbled))
+
+
+def test_obj_some_corners_without_vt_drop_the_uvs(tmp_path):
+    text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\nf 1 3 4\n"
+    with pytest.warns(UserWarning, match="line 7: some face corners have no texture coordinate"):
+        m = io.read_mesh(write(tmp_path, "p.obj", text))
+    assert not m.surface.has_uvs
+
+
+def test_keep_faces_keeps_surface(tmp_path):
+    m = io.read_mesh(write(tmp_path, "s.obj", SURFACED))
+    k = m.keep_faces([True, False, True])
+    assert k.surface.uv_indices.tolist() == [0, 1, 2, 3, 1, 4, 5]
+    assert k.surface.face_sets["material"].index.tolist() == [0, 1]
+    assert np.array_equal(k.surface.uvs, m.surface.uvs)
+    # with_points shares the surface; a misfit surface is refused.
+    assert m.with_points(m.points + 1).surface is m.surface
+    with pytest.raises(MeshError, match="uv_indices has 11 entries but the mesh has 7"):
+        k.with_surface(m.surface)
+
+
+def test_ply_and_off_say_what_they_drop(tmp_path, mixed):
+    m = mixed.with_surface(Surface(face_sets={"material": FaceLabels(("a",), [0, 0, 0, 0])}))
+    for ext in (".ply", ".off"):
+        with pytest.warns(UserWarning, match="face sets are dropped"):
+            io.write_mesh(tmp_path / f"m{ext}", m)
+
+
+def _obj_reference(path):
+    """vt rows, per-corner vt indices (0-based) and each face's usemtl, parsed line by line."""
+    vt, corners, mtl, current = [], [], [], None
+    for line in open(path):
+        w = line.split()
+        if not w:
+            continue
+        if w[0] == "vt":
+            vt.append([float(x) for x in w[1:3]])
+        elif w[0] == "usemtl":
+            current = " ".join(w[1:])
+        elif w[0] == "f":
+            corners.extend(int(c.split("/")[1]) - 1 for c in w[1:])
+            mtl.append(current)
+    return np.array(vt), np.array(corners), mtl
+
+
+def test_ict_obj_surface_round_trip(tmp_path):
+    src = asset("ict_facekit", "generic_neutral_mesh.obj")
+    m = io.read_mesh(src)
+    vt, corners, mtl = _obj_reference(src)
+    assert np.array_equal(m.surface.uvs, vt) and np.array_equal(m.surface.uv_indices, corners)
+    names = m.surface.face_sets["material"].names
+    assert [names[i] for i in m.surface.face_sets["material"].index] == mtl
+    io.write_mesh(tmp_path / "posed.obj", m, points=m.points * 1.01)
+    vt2, corners2, mtl2 = _obj_reference(tmp_path / "posed.obj")
+    assert np.array_equal(vt2, vt) and np.array_equal(corners2, corners) and mtl2 == mtl
+    assert "mtllib ICTFaceModelMaterial.mtl" in (tmp_path / "posed.obj").read_text()[:200]

@@ -295,3 +295,122 @@ def test_large_animation_writes(tmp_path):
     stage = open_stage(path)
     pts = UsdGeom.Mesh(stage.GetPrimAtPath("/face/Mesh")).GetPointsAttr()
     np.testing.assert_allclose(np.array(pts.Get(4)), frames[3], rtol=1e-6)
+
+
+# -- surface data: st, normals, subsets, subdivisionScheme ---------------------
+
+from pxr import UsdShade, Vt  # noqa: E402
+
+from facerig.surface import FaceLabels, Surface  # noqa: E402
+
+
+@pytest.fixture
+def surfaced(mixed) -> PolyMesh:
+    c = mixed.face_indices.size
+    surface = Surface(uvs=np.arange(2 * c, dtype=float).reshape(-1, 2) / (2 * c),
+                      uv_indices=np.arange(c)[::-1].copy(),
+                      normals=np.tile([0.0, 0.0, 1.0], (2, 1)), normal_indices=np.r_[np.zeros(8), np.ones(8)].astype(int),
+                      face_sets={"material": FaceLabels(("skin", "my mat.001"), [0, 1, 1, 0]),
+                                 "group": FaceLabels(("lips",), [-1, 0, 0, -1])},
+                      subdivision_scheme="catmullClark")
+    return mixed.with_surface(surface)
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdc"])
+def test_surface_written_as_usd_schemas(tmp_path, surfaced, frames, ext):
+    path = tmp_path / f"a{ext}"
+    usd.write_animation(path, surfaced, frames)
+    stage = open_stage(path)
+    geom = UsdGeom.Mesh(stage.GetPrimAtPath("/face/Mesh"))
+    st = UsdGeom.PrimvarsAPI(geom).GetPrimvar("st")
+    assert st.GetTypeName() == Sdf.ValueTypeNames.TexCoord2fArray
+    assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying and st.IsIndexed()
+    s = surfaced.surface
+    assert np.allclose(np.asarray(st.ComputeFlattened()), s.uvs[s.uv_indices], atol=1e-7)
+    assert geom.GetSubdivisionSchemeAttr().Get() == "catmullClark"
+    subsets = UsdGeom.Subset.GetGeomSubsets(geom, UsdGeom.Tokens.face, "materialBind")
+    bound = {}
+    for sub in subsets:
+        mat, _ = UsdShade.MaterialBindingAPI(sub.GetPrim()).ComputeBoundMaterial()
+        bound[mat.GetPrim().GetCustomDataByKey("facerig:name")] = sorted(sub.GetIndicesAttr().Get())
+    assert bound == {"skin": [0, 3], "my mat.001": [1, 2]}
+    assert UsdGeom.Subset.GetFamilyType(geom, "materialBind") == UsdGeom.Tokens.partition
+    # Normals follow each frame.
+    nv = UsdGeom.PrimvarsAPI(geom).GetPrimvar("normals")
+    assert len(nv.GetAttr().GetTimeSamples()) == len(frames)
+    assert usd.check_compliance(path) == []
+
+
+def test_surface_round_trips_through_usd(tmp_path, surfaced):
+    io.write_mesh(tmp_path / "m.usda", surfaced)
+    back = io.read_mesh(tmp_path / "m.usda").surface
+    s = surfaced.surface
+    assert np.allclose(back.uvs[back.uv_indices], s.uvs[s.uv_indices], atol=1e-7)
+    assert np.array_equal(back.normals[back.normal_indices], s.normals[s.normal_indices])
+    for kind in ("material", "group"):
+        assert back.face_sets[kind].names == s.face_sets[kind].names
+        assert np.array_equal(back.face_sets[kind].index, s.face_sets[kind].index)
+    assert back.subdivision_scheme == "catmullClark"
+    # And back out to OBJ: usemtl and g as the input named them.
+    io.write_mesh(tmp_path / "m.obj", io.read_mesh(tmp_path / "m.usda"))
+    text = (tmp_path / "m.obj").read_text()
+    assert "usemtl my mat.001\n" in text and "g lips\n" in text
+
+
+def test_reads_other_tools_usd(tmp_path, mixed):
+    # A mesh as another tool writes it: vertex-interpolated st, authored
+    # catmullClark, a subset bound to a material and no facerig names.
+    path = str(tmp_path / "other.usda")
+    stage = Usd.Stage.CreateNew(path)
+    geom = UsdGeom.Mesh.Define(stage, "/m")
+    geom.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(mixed.points.astype(np.float32)))
+    geom.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(mixed.face_counts.astype(np.int32)))
+    geom.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mixed.face_indices.astype(np.int32)))
+    geom.CreateSubdivisionSchemeAttr("catmullClark")
+    uv = (mixed.points[:, :2] / 10).astype(np.float32)
+    pv = UsdGeom.PrimvarsAPI(geom).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+    pv.Set(Vt.Vec2fArray.FromNumpy(uv))
+    mat = UsdShade.Material.Define(stage, "/Looks/Metal")
+    sub = UsdGeom.Subset.CreateGeomSubset(geom, "part", UsdGeom.Tokens.face, Vt.IntArray([2, 3]), "materialBind")
+    UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(mat)
+    stage.Save()
+    s = io.read_mesh(path).surface
+    assert np.allclose(s.uvs[s.uv_indices], uv[mixed.face_indices])
+    assert s.subdivision_scheme == "catmullClark"
+    assert s.face_sets["material"].names == ("Metal",)
+    assert s.face_sets["material"].index.tolist() == [-1, -1, 0, 0]
+    # Not every face has a material: the family is non-overlapping, not a partition.
+    usd.write_mesh_usd(tmp_path / "again.usda", io.read_mesh(path))
+    stage2 = open_stage(tmp_path / "again.usda")
+    g2 = UsdGeom.Mesh(stage2.GetPrimAtPath("/face/Mesh"))
+    assert UsdGeom.Subset.GetFamilyType(g2, "materialBind") == UsdGeom.Tokens.nonOverlapping
+
+
+def test_bad_subset_indices_name_the_subset(tmp_path, mixed):
+    path = str(tmp_path / "bad.usda")
+    usd.write_mesh_usd(path, mixed)
+    stage = Usd.Stage.Open(path)
+    geom = UsdGeom.Mesh(stage.GetPrimAtPath("/face/Mesh"))
+    UsdGeom.Subset.CreateGeomSubset(geom, "broken", UsdGeom.Tokens.face, Vt.IntArray([1, 7]), "materialBind")
+    stage.Save()
+    with pytest.raises(MeshError, match="subset broken names face 7; the mesh has 4"):
+        io.read_mesh(path)
+
+
+def test_ict_obj_to_usd_keeps_uvs_and_materials(tmp_path):
+    from tests.conftest import asset
+    from tests.test_io import _obj_reference
+    src = asset("ict_facekit", "generic_neutral_mesh.obj")
+    vt, corners, mtl = _obj_reference(src)
+    m = io.read_mesh(src)
+    usd.write_animation(tmp_path / "ict.usdc", m, [m.points, m.points * 1.01])
+    stage = open_stage(tmp_path / "ict.usdc")
+    geom = UsdGeom.Mesh(stage.GetPrimAtPath("/face/Mesh"))
+    st = UsdGeom.PrimvarsAPI(geom).GetPrimvar("st")
+    assert np.allclose(np.asarray(st.ComputeFlattened()), vt[corners], atol=1e-6)
+    groups = {}
+    for f, name in enumerate(mtl):
+        groups.setdefault(name, []).append(f)
+    got = {sub.GetPrim().GetCustomDataByKey("facerig:name"): list(sub.GetIndicesAttr().Get())
+           for sub in UsdGeom.Subset.GetGeomSubsets(geom, UsdGeom.Tokens.face, "materialBind")}
+    assert got == groups and len(got) == 12
