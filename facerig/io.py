@@ -713,7 +713,8 @@ def _obj_face_sets(data: bytes, n_faces: int) -> dict:
     from .surface import FaceLabels
     found = {kind: [] for kind in _OBJ_KIND.values()}
     for m in _STATEMENT.finditer(data):
-        name = (m.group(2) or b"").decode("utf-8", errors="replace").strip()
+        # Runs of whitespace count as one, as the writer puts them back.
+        name = " ".join((m.group(2) or b"").decode("utf-8", errors="replace").split())
         found[_OBJ_KIND[m.group(1)]].append((m.start(), name))
     if not any(found.values()):
         return {}
