@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import sys
 import tempfile
 import time
@@ -115,6 +116,7 @@ def measure() -> dict:
                         fps=take.rate)
         written = since(t0)
     return {"label": label, "points": rig.mesh.n_points, "frames": n, "command": command, "read": read,
+            "load": os.getloadavg()[0],
             "baseline": baseline, "bake": baked, "write": written, "mb": size, "rss": peak_rss_mb(),
             "nodes": [k for k in ("contact", "untangle") if k in rig.graph.nodes]}
 
@@ -148,7 +150,15 @@ def markdown(r: dict) -> str:
         # Rates only for the steps that pose every frame.
         rate = (f"{fps(w):.1f} | {fps(c):.1f}") if k < 3 else "– | –"
         lines.append(f"| {name} | {w:.2f} | {c:.2f} | {rate} | {w / r['baseline'][0]:.2f} |")
-    lines += ["", f"Output {r['mb']:.1f} MB; peak RSS {r['rss']:.0f} MB.", ""]
+    cpu = r["command"][1]
+    lines += ["", f"Output {r['mb']:.1f} MB; peak RSS {r['rss']:.0f} MB; load average {r['load']:.1f} "
+              "at the end of the run.", "",
+              f"Per frame the rig's own nodes are the cost: in CPU time `bake` (posing plus the curvenet) is "
+              f"{r['bake'][1] / r['baseline'][1]:.2f} × `rig.pose` alone, reading the take "
+              f"{r['read'][1] / r['baseline'][1]:.3f} × and writing the USD {r['write'][1] / r['baseline'][1]:.2f} ×. "
+              f"The command runs at {n / cpu:.0f} frames/s of CPU time ({n / cpu / 20:.1f} × the 20 frames/s "
+              "asked for). CPU seconds count every thread, so on an idle machine the wall-clock rate is at least "
+              "that; here it is lower by the share of the two cores the run got.", ""]
     return "\n".join(lines)
 
 
