@@ -355,3 +355,24 @@ def test_ict_ten_second_take(ict, tmp_path, capsys):
     assert abs(up(P(7), "mouth_corner_r")) < 0.25 * up(P(7), "mouth_corner_l")
     # Neutral at the ends.
     assert np.allclose(P(0), rest, atol=1e-4) and np.allclose(P(10), rest, atol=1e-4)
+
+
+def test_faces_the_rig_removes_take_their_surface_along(tmp_path):
+    # MediaPipe's mouth is triangulated shut: the build removes the slit faces,
+    # and the exports keep every other face's UVs and material.
+    from rigs.face import build, load
+    from tests.test_io import _obj_reference
+    src = asset("mediapipe_canonical", "canonical_face_model.obj")
+    rig = build(read_mesh(src), asset("mediapipe_canonical", "landmarks.json"))
+    removed = np.asarray(rig.metadata["removed_faces"])
+    assert len(removed) > 0
+    rig.save(tmp_path / "mp.rig.json")
+    vt, corners, mtl = _obj_reference(src)
+    keep = np.ones(len(mtl), bool)
+    keep[removed] = False
+    assert cli.main(["pose", str(tmp_path / "mp.rig.json"), "--expression", "ah", "--out", str(tmp_path / "ah.obj")]) == 0
+    vt2, corners2, mtl2 = _obj_reference(tmp_path / "ah.obj")
+    assert np.array_equal(vt2, vt)
+    assert np.array_equal(corners2, corners[np.repeat(keep, 3)])
+    assert mtl2 == [m for m, k in zip(mtl, keep) if k]
+    assert np.array_equal(load(tmp_path / "mp.rig.json").mesh.surface.uv_indices, rig.mesh.surface.uv_indices)
