@@ -760,7 +760,42 @@ def _obj_surface(path: Path, data: bytes, frows: list[bytes], counts: np.ndarray
         if resolved is not None:
             kw[table], kw[idx] = values, resolved
     libs = tuple(m.group(1).decode("utf-8", errors="replace") for m in _MTLLIB.finditer(data))
-    return Surface(**kw, face_sets=_obj_face_sets(data, len(counts)), material_libraries=libs)
+    return Surface(**kw, face_sets=_obj_face_sets(data, len(counts)), material_libraries=libs,
+                   material_colors=_mtl_colors(path, libs))
+
+
+_NEWMTL = re.compile(r"^[ \t]*newmtl[ \t]+(.*?)[ \t\r]*$", re.M)
+_KD = re.compile(r"^[ \t]*Kd[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
+
+
+def _mtl_colors(path: Path, libs: tuple[str, ...]) -> dict[str, tuple[float, float, float]]:
+    """Each material's ``Kd`` from the OBJ's ``.mtl`` files, where they can be read.
+
+    A missing or broken material file costs only its colours (a warning),
+    never the mesh.
+    """
+    colors: dict[str, tuple[float, float, float]] = {}
+    for lib in libs:
+        mtl = path.parent / lib
+        try:
+            text = mtl.read_text(encoding="utf-8", errors="replace")
+        except OSError as e:
+            warnings.warn(f"{path}: material library {lib!r} cannot be read ({e.strerror}); "
+                          "materials keep their names, not their colours", stacklevel=4)
+            continue
+        starts = [(m.start(), " ".join(m.group(1).split())) for m in _NEWMTL.finditer(text)]
+        for k, (pos, name) in enumerate(starts):
+            end = starts[k + 1][0] if k + 1 < len(starts) else len(text)
+            kd = _KD.search(text, pos, end)
+            if kd is None:
+                continue
+            try:
+                rgb = tuple(float(x) for x in kd.groups())
+            except ValueError:
+                continue
+            if all(np.isfinite(rgb)):
+                colors[name] = rgb
+    return colors
 
 
 def _obj_name(name: str) -> str:

@@ -88,6 +88,9 @@ class Surface:
         None when the input had none (OBJ), which writes ``none``.
     material_libraries : tuple of str
         OBJ ``mtllib`` file names, written back as they were.
+    material_colors : mapping of str to (float, float, float), optional
+        Diffuse colour per material name (the ``.mtl``'s ``Kd``; a USD
+        material's ``diffuseColor``), for the USD materials' shaders.
 
     Examples
     --------
@@ -103,6 +106,7 @@ class Surface:
     face_sets: Mapping[str, FaceLabels] = field(default_factory=dict)
     subdivision_scheme: str | None = None
     material_libraries: tuple[str, ...] = ()
+    material_colors: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
 
     def __post_init__(self):
         for table, idx, width in (("uvs", "uv_indices", 2), ("normals", "normal_indices", 3)):
@@ -135,6 +139,13 @@ class Surface:
                 raise MeshError(f"surface: face set {kind!r} names a label it does not have")
         object.__setattr__(self, "face_sets", sets)
         object.__setattr__(self, "material_libraries", tuple(str(x) for x in self.material_libraries))
+        colors = {}
+        for name, rgb in dict(self.material_colors or {}).items():
+            c = np.asarray(rgb, dtype=np.float64)
+            if c.shape != (3,) or not np.isfinite(c).all():
+                raise MeshError(f"surface: material {name!r} colour must be three finite numbers, got {rgb!r}")
+            colors[str(name)] = tuple(float(x) for x in c)
+        object.__setattr__(self, "material_colors", colors)
 
     # -- queries ---------------------------------------------------------
 
@@ -152,7 +163,7 @@ class Surface:
     def is_empty(self) -> bool:
         """True when there is nothing to write beyond the shape."""
         return (self.uvs is None and self.normals is None and not self.face_sets
-                and self.subdivision_scheme is None and not self.material_libraries)
+                and self.subdivision_scheme is None and not self.material_libraries and not self.material_colors)
 
     def check(self, n_faces: int, n_corners: int, where: str = "mesh") -> None:
         """Refuse a surface whose per-corner or per-face arrays do not fit a mesh.
@@ -239,7 +250,8 @@ class Surface:
         'catmullClark'
         """
         data: dict = {"subdivision_scheme": self.subdivision_scheme,
-                      "material_libraries": list(self.material_libraries), "face_sets": {}}
+                      "material_libraries": list(self.material_libraries), "face_sets": {},
+                      "material_colors": {k: list(v) for k, v in self.material_colors.items()}}
         for name in ("uvs", "uv_indices", "normals", "normal_indices"):
             a = getattr(self, name)
             if a is not None:
@@ -272,6 +284,7 @@ class Surface:
             sets = {k: FaceLabels(tuple(v["names"]), array(v["index"]))
                     for k, v in dict(data.get("face_sets") or {}).items()}
             return cls(**kw, face_sets=sets, subdivision_scheme=data.get("subdivision_scheme"),
-                       material_libraries=tuple(data.get("material_libraries") or ()))
+                       material_libraries=tuple(data.get("material_libraries") or ()),
+                       material_colors=dict(data.get("material_colors") or {}))
         except (KeyError, TypeError, AttributeError, ValueError) as e:
             raise FormatError(f"surface: malformed ({e})") from None

@@ -241,7 +241,8 @@ def _write_surface(stage, geom: UsdGeom.Mesh, mesh: PolyMesh, frames: np.ndarray
             sub.GetPrim().SetCustomDataByKey(_NAME_KEY, label)
             if kind == "material":
                 if label not in materials:
-                    materials[label] = _material(stage, materials_path, label, material_names)
+                    materials[label] = _material(stage, materials_path, label, material_names,
+                                                 surf.material_colors.get(label))
                 UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(materials[label])
         covered = (lab.index >= 0).all()
         UsdGeom.Subset.SetFamilyType(geom, family, UsdGeom.Tokens.partition if covered
@@ -250,7 +251,7 @@ def _write_surface(stage, geom: UsdGeom.Mesh, mesh: PolyMesh, frames: np.ndarray
         UsdShade.MaterialBindingAPI.Apply(geom.GetPrim())
 
 
-def _material(stage, materials_path: str, label: str, taken: set) -> UsdShade.Material:
+def _material(stage, materials_path: str, label: str, taken: set, color=None) -> UsdShade.Material:
     """A Material with a plain UsdPreviewSurface, so every DCC shows the part in its own slot."""
     UsdGeom.Scope.Define(stage, materials_path)
     mat = UsdShade.Material.Define(stage, f"{materials_path}/{_identifier(label, taken)}")
@@ -258,6 +259,8 @@ def _material(stage, materials_path: str, label: str, taken: set) -> UsdShade.Ma
     shader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
     shader.CreateIdAttr("UsdPreviewSurface")
     shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+    if color is not None:
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(tuple(float(c) for c in color))
     mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
     return mat
 
@@ -480,6 +483,7 @@ def _read_surface(geom: UsdGeom.Mesh, mesh: PolyMesh, where: str) -> Surface:
     if got is not None:
         kw["normals"], kw["normal_indices"] = got
     sets = {}
+    colors = {}
     for sub in UsdGeom.Subset.GetAllGeomSubsets(geom):
         kind = _KIND.get(sub.GetFamilyNameAttr().Get())
         if kind is None or sub.GetElementTypeAttr().Get() != UsdGeom.Tokens.face:
@@ -492,12 +496,29 @@ def _read_surface(geom: UsdGeom.Mesh, mesh: PolyMesh, where: str) -> Surface:
         if not isinstance(label, str):
             bound = UsdShade.MaterialBindingAPI(sub.GetPrim()).GetDirectBinding().GetMaterialPath()
             label = bound.name if kind == "material" and not bound.isEmpty else sub.GetPath().name
+        if kind == "material":
+            color = _diffuse_color(sub)
+            if color is not None:
+                colors[label] = color
         names, index = sets.setdefault(kind, ([], np.full(mesh.n_faces, -1, dtype=np.int64)))
         if label not in names:
             names.append(label)
         index[faces] = names.index(label)
     kw["face_sets"] = {k: FaceLabels(tuple(n), i) for k, (n, i) in sets.items()}
-    return Surface(**kw, subdivision_scheme=str(geom.GetSubdivisionSchemeAttr().Get()))
+    return Surface(**kw, subdivision_scheme=str(geom.GetSubdivisionSchemeAttr().Get()), material_colors=colors)
+
+
+def _diffuse_color(subset: UsdGeom.Subset):
+    """The authored ``diffuseColor`` of the UsdPreviewSurface a subset's material uses, if any."""
+    mat = UsdShade.MaterialBindingAPI(subset.GetPrim()).GetDirectBinding().GetMaterial()
+    if not mat:
+        return None
+    shader = mat.ComputeSurfaceSource()[0]
+    if not shader:
+        return None
+    inp = shader.GetInput("diffuseColor")
+    value = inp.Get() if inp and inp.GetAttr().HasAuthoredValue() else None
+    return None if value is None else tuple(float(c) for c in value)
 
 
 def _first_value(attr):

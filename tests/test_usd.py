@@ -414,3 +414,17 @@ def test_ict_obj_to_usd_keeps_uvs_and_materials(tmp_path):
     got = {sub.GetPrim().GetCustomDataByKey("facerig:name"): list(sub.GetIndicesAttr().Get())
            for sub in UsdGeom.Subset.GetGeomSubsets(geom, UsdGeom.Tokens.face, "materialBind")}
     assert got == groups and len(got) == 12
+
+
+def test_material_colours_reach_the_preview_surface(tmp_path, mixed):
+    s = Surface(face_sets={"material": FaceLabels(("red", "blue"), [0, 0, 1, 1])},
+                material_colors={"red": (0.9, 0.1, 0.1), "blue": (0.1, 0.1, 0.9)})
+    usd.write_mesh_usd(tmp_path / "c.usda", mixed.with_surface(s))
+    stage = open_stage(tmp_path / "c.usda")
+    mat = UsdShade.Material(stage.GetPrimAtPath("/face/Materials/red"))
+    shader = mat.ComputeSurfaceSource()[0]
+    assert shader.GetIdAttr().Get() == "UsdPreviewSurface"
+    assert np.allclose(shader.GetInput("diffuseColor").Get(), (0.9, 0.1, 0.1))
+    back = io.read_mesh(tmp_path / "c.usda").surface.material_colors
+    assert set(back) == {"red", "blue"} and np.allclose(back["blue"], (0.1, 0.1, 0.9))
+    assert usd.check_compliance(tmp_path / "c.usda") == []
