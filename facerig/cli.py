@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, animate, info.
+"""The ``facerig`` command: demo, build, pose, animate, view, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -24,11 +24,14 @@ def export_pose(rig, path: Path, points: np.ndarray, curves=None) -> None:
     """Write one posed mesh to USD, OBJ or PLY (by extension), atomically.
 
     ``points`` may also be a list of poses (USD only: one time sample each);
-    ``curves`` the posed curvenet's polylines per pose, for USD.
+    ``curves`` the posed curvenet's polylines per pose, for USD (default, for
+    one pose of a face rig: its curvenet as the rig is posed now).
     """
     from .io import write_mesh
     from .usd import write_animation
     poses = points if isinstance(points, list) else [points]
+    if curves is None and len(poses) == 1 and hasattr(rig, "curve_polylines"):
+        curves = [rig.curve_polylines()]
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
         write_animation(path, rig.mesh, poses, primvars=dict(rig.parametrization), curves=curves)
     elif len(poses) == 1:
@@ -199,6 +202,42 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from .view import Viewer
+    if args.rig:
+        from rigs.face import load
+        rig = load(args.rig)
+    else:
+        from rigs import default_face, default_landmarks
+        from rigs.face import build
+        _progress("building the rig on the built-in face")
+        mesh = default_face(5000)
+        rig = build(mesh, default_landmarks(mesh))
+    values = {}
+    if args.expression:
+        if args.expression not in rig.expressions:
+            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
+                               f"{', '.join(rig.expressions)}")
+        values.update(rig.expressions[args.expression])
+    values.update(_parse_set(args.set))
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        _progress(f"warning: serving on {args.host}: the page has no authentication; anyone who "
+                  "can reach this address can pose the rig and write into the export folder")
+    viewer = Viewer(rig, host=args.host, port=args.port, export_dir=args.export_dir, values=values)
+    _progress(f"facerig view: {viewer.url} (exports go to {Path(args.export_dir).resolve()}; Ctrl-C stops)")
+    if not args.no_browser:
+        import webbrowser
+        webbrowser.open(viewer.url)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        _progress("stopping")
+    finally:
+        viewer.stop()
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     p = argparse.ArgumentParser(prog="facerig", description="Face rigs from curvenets.")
@@ -233,6 +272,15 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("--fps", type=float, help="output frame rate (default: the take's or the keys' own)")
     a.add_argument("--start", type=int, help="time code of the first frame (default 1, or the first key)")
     a.set_defaults(run=cmd_animate)
+    v = sub.add_parser("view", help="pose a rig in the browser (needs the view extra: viser)")
+    v.add_argument("rig", nargs="?", help="rig file (default: the built-in face)")
+    v.add_argument("--expression")
+    v.add_argument("--set", action="append", metavar="NAME=VALUE")
+    v.add_argument("--port", type=int, default=8080)
+    v.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback only)")
+    v.add_argument("--export-dir", default="facerig-exports", help="where 'export pose' writes")
+    v.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    v.set_defaults(run=cmd_view)
     i = sub.add_parser("info", help="describe a rig")
     i.add_argument("rig")
     i.set_defaults(run=cmd_info)
