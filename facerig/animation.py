@@ -187,6 +187,15 @@ def read_arkit_csv(path: str | os.PathLike, rename: Callable[[str], str | None] 
         raise FormatError(f"{path}: the file is empty")
     head_line, header = numbered[0]
     header = [h.strip() for h in header]
+    # Some writers end every line with a comma: an empty last column is no column.
+    trailing = 0
+    while trailing < len(header) - 1 and header[-1 - trailing] == "":
+        trailing += 1
+    if trailing:
+        header = header[:-trailing]
+        numbered = [numbered[0]] + [(i, r[:-trailing] if len(r) == len(header) + trailing
+                                     and not any(c.strip() for c in r[-trailing:]) else r)
+                                    for i, r in numbered[1:]]
     if header[0].lower() != "timecode":
         raise FormatError(f"{path}, line {head_line}, column 1: expected the header 'Timecode', got {header[0]!r}")
     first = 2 if len(header) > 1 and header[1].lower() == "blendshapecount" else 1

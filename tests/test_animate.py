@@ -376,3 +376,10 @@ def test_faces_the_rig_removes_take_their_surface_along(tmp_path):
     assert np.array_equal(corners2, corners[np.repeat(keep, 3)])
     assert mtl2 == [m for m, k in zip(mtl, keep) if k]
     assert np.array_equal(load(tmp_path / "mp.rig.json").mesh.surface.uv_indices, rig.mesh.surface.uv_indices)
+
+
+def test_take_with_trailing_commas(tmp_path):
+    p = write_take(tmp_path / "t.csv", seconds=1, names=["JawOpen", "EyeBlinkLeft"], curves={"JawOpen": lambda t: t})
+    p.write_text("\n".join(line + "," for line in p.read_text().splitlines()) + "\n")
+    take = read_arkit_csv(p, rename=face_rig_shape)
+    assert take.ignored == ("EyeBlinkLeft",) and take.weights["jawOpen"][-1] == pytest.approx(1.0)
