@@ -10,7 +10,10 @@ written as CSV. Then, in one process:
   ``.usdc``): end-to-end frames per second, wall clock and CPU time;
 - the baseline: the same 601 control dicts through ``rig.pose`` alone, on the
   loaded rig (the cost the rig's own nodes set);
-- the pieces: CSV read, ``bake`` (poses + curvenet), USD write.
+- the pieces: CSV read, ``bake`` (poses + curvenet), USD write;
+- memory: peak RSS of two fresh processes writing the same take, the command
+  (frames streamed into the file, :class:`facerig.usd.AnimationWriter`) and
+  ``bake`` then ``write_animation`` (every frame held), from ``os.wait4``.
 
 The machine is shared, so CPU seconds (``time.process_time``) are given next
 to wall seconds. Run ``python -m benchmarks.animate``; writes
@@ -72,6 +75,31 @@ def since(t0: tuple[float, float]) -> tuple[float, float]:
     return w - t0[0], c - t0[1]
 
 
+def whole(rig_path: str, take_path: str, out: str) -> None:
+    """The held-frames path, for the memory comparison: bake every frame, then write them."""
+    from facerig.animation import bake, read_arkit_csv
+    from facerig.usd import write_animation
+    from rigs.face import load
+    from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
+    rig = load(rig_path)
+    take = read_arkit_csv(take_path, rename=lambda h: c if (c := canonical_name(h)) in ARKIT else None)
+    ranges = {k: (c.min, c.max) for k, c in rig.controls.items()}
+    points, nets = bake(rig, [arkit_controls(w, ranges=ranges) for w in take.sample()])
+    write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=nets, fps=take.rate)
+
+
+def child_peak_mb(args: list[str]) -> float:
+    """Peak RSS (MB) of one child process running ``python args``."""
+    import subprocess
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, *args], cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} exited with {proc.returncode}")
+    return usage.ru_maxrss / 1024.0
+
+
 def measure() -> dict:
     from facerig import cli
     from facerig.animation import bake, read_arkit_csv
@@ -115,10 +143,17 @@ def measure() -> dict:
         write_animation(tmp / "again.usdc", rig.mesh, points, primvars=dict(rig.parametrization), curves=nets,
                         fps=take.rate)
         written = since(t0)
+        del points, nets
+        progress("animate: peak memory of the streamed command and of the held frames, one process each")
+        rig_file, take_file = str(tmp / "ict.rig.json"), str(tmp / "take.csv")
+        peaks = {"streamed": child_peak_mb(["-m", "facerig", "animate", rig_file, "--arkit", take_file,
+                                            "--out", str(tmp / "s.usdc")]),
+                 "held": child_peak_mb(["-m", "benchmarks.animate", "--whole", rig_file, take_file,
+                                        str(tmp / "h.usdc")])}
     return {"label": label, "points": rig.mesh.n_points, "frames": n, "command": command, "read": read,
             "load": os.getloadavg()[0],
             "baseline": baseline, "bake": baked, "write": written, "mb": size, "rss": peak_rss_mb(),
-            "nodes": [k for k in ("contact", "untangle") if k in rig.graph.nodes]}
+            "nodes": [k for k in ("contact", "untangle") if k in rig.graph.nodes], "peaks": peaks}
 
 
 def markdown(r: dict) -> str:
@@ -126,7 +161,7 @@ def markdown(r: dict) -> str:
     fps = lambda s: n / s  # noqa: E731
     m = machine()
     rows = [
-        ("`facerig animate` end to end (read, load rig, pose, curvenet, write)", r["command"]),
+        ("`facerig animate` end to end (read, load rig, pose, curvenet, write streamed)", r["command"]),
         ("baseline: `rig.pose` alone, same frames", r["baseline"]),
         ("`facerig.animation.bake` (pose + curvenet per frame)", r["bake"]),
         ("CSV read (`read_arkit_csv`)", r["read"]),
@@ -151,8 +186,12 @@ def markdown(r: dict) -> str:
         rate = (f"{fps(w):.1f} | {fps(c):.1f}") if k < 3 else "– | –"
         lines.append(f"| {name} | {w:.2f} | {c:.2f} | {rate} | {w / r['baseline'][0]:.2f} |")
     cpu = r["command"][1]
-    lines += ["", f"Output {r['mb']:.1f} MB; peak RSS {r['rss']:.0f} MB; load average {r['load']:.1f} "
-              "at the end of the run.", "",
+    pk = r["peaks"]
+    lines += ["", f"Output {r['mb']:.1f} MB; load average {r['load']:.1f} at the end of the run.", "",
+              f"Peak RSS writing the take, one fresh process each: `facerig animate` (frames streamed into the "
+              f"file) {pk['streamed']:.0f} MB, `bake` then `write_animation` (every frame held) "
+              f"{pk['held']:.0f} MB ({pk['held'] / pk['streamed']:.2f} ×); the streamed peak does not grow "
+              "with the take's length.", "",
               f"Per frame the rig's own nodes are the cost: in CPU time `bake` (posing plus the curvenet) is "
               f"{r['bake'][1] / r['baseline'][1]:.2f} × `rig.pose` alone, reading the take "
               f"{r['read'][1] / r['baseline'][1]:.3f} × and writing the USD {r['write'][1] / r['baseline'][1]:.2f} ×. "
@@ -163,6 +202,10 @@ def markdown(r: dict) -> str:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--whole"]:
+        whole(*argv[1:4])
+        return 0
     r = measure()
     text = markdown(r)
     RESULTS.mkdir(parents=True, exist_ok=True)

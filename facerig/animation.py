@@ -37,7 +37,7 @@ from .errors import FormatError, RigError
 from .graph import is_real_number
 from .remap import BASES, RemapSpline
 
-__all__ = ["Take", "read_arkit_csv", "Keys", "read_keys", "bake", "ProgressBar"]
+__all__ = ["Take", "read_arkit_csv", "Keys", "read_keys", "bake", "write_frames", "ProgressBar"]
 
 #: Capture rates a take's rate is snapped to when it is inferred from its timecodes.
 STANDARD_RATES = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 90.0, 100.0, 120.0)
@@ -493,3 +493,50 @@ def bake(rig, frames: Sequence[Mapping[str, float]], progress: Callable[[int], N
     if out is None:
         raise RigError("no frames to pose")
     return out, curves
+
+
+def write_frames(path: str | os.PathLike, rig, frames: Sequence[Mapping[str, float]], *, fps: float = 24.0,
+                 start_frame: int = 1, progress: Callable[[int], None] | None = None) -> None:
+    """Pose a rig frame by frame straight into one USD file (flat memory for ``.usdc``).
+
+    What :func:`bake` then :func:`facerig.usd.write_animation` would write,
+    without holding the frames: each is posed, written and let go
+    (:class:`facerig.usd.AnimationWriter`). The file appears only once every
+    frame is written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.usda``, ``.usdc`` or ``.usd``.
+    rig : facerig.Rig
+        A rig with a ``mesh`` (the face rig); its ``parametrization`` maps
+        and posed curvenet (``curve_polylines()``) go along where it has them.
+    frames : sequence of mapping of str to float
+        Control values per frame.
+    fps : float
+        ``timeCodesPerSecond``.
+    start_frame : int
+        Time code of the first frame.
+    progress : callable, optional
+        Called with the number of frames done after each one.
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> from rigs.face import build
+    >>> import tempfile, pathlib
+    >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "jaw.usdc"
+    >>> write_frames(out, rig, [{}, {"jaw_open": 1.0}], fps=24)
+    >>> out.stat().st_size > 0
+    True
+    """
+    from .usd import AnimationWriter
+    polylines = getattr(rig, "curve_polylines", None)
+    maps = getattr(rig, "parametrization", None)
+    with AnimationWriter(path, rig.mesh, primvars=None if maps is None else dict(maps), fps=fps,
+                         start_frame=start_frame) as writer:
+        for k, values in enumerate(frames):
+            writer.add(rig.pose(**values), None if polylines is None else polylines())
+            if progress is not None:
+                progress(k + 1)

@@ -139,9 +139,8 @@ def cmd_animate(args) -> int:
     from rigs.face import load
     from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
 
-    from .animation import ProgressBar, bake, read_arkit_csv, read_keys
+    from .animation import ProgressBar, read_arkit_csv, read_keys, write_frames
     from .io import USD_EXTENSIONS
-    from .usd import write_animation
     out = Path(args.out)
     if out.suffix.lower() not in USD_EXTENSIONS:
         raise FacerigError(f"{out}: animate writes USD; use one of {', '.join(USD_EXTENSIONS)}")
@@ -173,14 +172,11 @@ def cmd_animate(args) -> int:
     _progress(f"posing {len(frames)} frames at {fps:g} fps from {source}")
     bar = ProgressBar(len(frames)) if len(frames) >= 48 else None
     t0 = time.perf_counter()
-    points, nets = bake(rig, frames, progress=bar.update if bar else None)
+    write_frames(out, rig, frames, fps=fps, start_frame=start, progress=bar.update if bar else None)
     if bar:
         bar.close()
-    posed = time.perf_counter() - t0
-    write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=nets, fps=fps,
-                    start_frame=start)
-    _progress(f"wrote {out}: frames {start}-{start + len(frames) - 1}, posed at {len(frames) / posed:.1f} frames/s, "
-              f"written in {time.perf_counter() - t0 - posed:.1f} s")
+    _progress(f"wrote {out}: frames {start}-{start + len(frames) - 1} at "
+              f"{len(frames) / (time.perf_counter() - t0):.1f} frames/s (posed and written)")
     return 0
 
 

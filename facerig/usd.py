@@ -16,6 +16,7 @@ the target only once written (:func:`facerig.io.atomic_path`).
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from .io import USD_EXTENSIONS, atomic_path
 from .mesh import PolyMesh
 from .surface import FaceLabels, Surface
 
-__all__ = ["write_animation", "write_mesh_usd", "read_mesh_usd", "check_compliance"]
+__all__ = ["write_animation", "AnimationWriter", "write_mesh_usd", "read_mesh_usd", "check_compliance"]
 
 _PRIMVAR_NAMESPACE = "facerig"
 
@@ -363,6 +364,140 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
     _write_stage(path, mesh, frames, animated=True, primvars=primvars, curves=curves,
                  curve_width=curve_width, fps=fps, meters_per_unit=meters_per_unit,
                  start_frame=int(start_frame), name=name)
+
+
+class AnimationWriter:
+    """Write an animation one frame at a time, as :func:`write_animation` would write it whole.
+
+    For ``.usdc`` / ``.usd`` the stage lives in a crate file next to the
+    target and is saved every :attr:`SAVE_EVERY` frames, so memory stays flat
+    however long the take; ``.usda`` (text) keeps the samples in memory until
+    the end. The file replaces ``path`` only when the block ends without an
+    error; an error mid-way leaves nothing behind.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.usda``, ``.usdc`` or ``.usd``.
+    mesh : PolyMesh
+        Connectivity and surface data (UVs, subsets, normals recomputed per frame).
+    primvars, fps, meters_per_unit, start_frame, name, curve_width
+        As for :func:`write_animation`.
+
+    Examples
+    --------
+    >>> with AnimationWriter("take.usdc", mesh, fps=60) as w:   # doctest: +SKIP
+    ...     for points, polylines in frames:
+    ...         w.add(points, polylines)
+    """
+
+    #: Frames between saves of a crate file (each save moves the samples out of memory).
+    SAVE_EVERY = 64
+
+    def __init__(self, path: str | os.PathLike, mesh: PolyMesh, *,
+                 primvars: Mapping[str, np.ndarray] | None = None, fps: float = 24.0,
+                 meters_per_unit: float = 0.01, start_frame: int = 1, name: str = "face",
+                 curve_width: float | None = None):
+        self.path = Path(path)
+        _check_usd_path(self.path)
+        self.mesh = mesh
+        self._options = dict(primvars=primvars, fps=fps, meters_per_unit=meters_per_unit,
+                             start_frame=int(start_frame), name=name, curve_width=curve_width)
+        self.start = int(start_frame)
+        self.count = 0
+        self._commit = None
+        self._stage = None
+
+    def __enter__(self) -> "AnimationWriter":
+        self._commit = atomic_path(self.path)
+        self._tmp = self._commit.__enter__()
+        return self
+
+    def add(self, points, curves: Sequence[np.ndarray] | None = None) -> None:
+        """Append one frame: ``(N, 3)`` points and, if the first frame had them, the curvenet's polylines.
+
+        Raises
+        ------
+        MeshError, CurvenetError
+            For a frame of the wrong shape, non-finite values, or curves that
+            change how many there are or how many points each has; naming the
+            file and the frame.
+        """
+        if self._commit is None:
+            raise MeshError(f"{self.path}: AnimationWriter.add outside its with block")
+        k = self.count
+        if k == 0:
+            self._first(points, curves)
+        else:
+            self._next(k, points, curves)
+        self.count += 1
+        if self._crate and self.count % self.SAVE_EVERY == 0:
+            self._stage.Save()
+
+    def _first(self, points, curves) -> None:
+        o = self._options
+        _write_stage(self._tmp, self.mesh, [points], animated=True, primvars=o["primvars"],
+                     curves=None if curves is None else [curves], curve_width=o["curve_width"], fps=o["fps"],
+                     meters_per_unit=o["meters_per_unit"], start_frame=o["start_frame"], name=o["name"])
+        self._stage = _open_stage(self._tmp)
+        self._crate = self.path.suffix.lower() != ".usda"
+        geom = UsdGeom.Mesh(self._stage.GetPrimAtPath(f"/{o['name']}/Mesh"))
+        self._points, self._extent = geom.GetPointsAttr(), geom.GetExtentAttr()
+        nv = UsdGeom.PrimvarsAPI(geom).GetPrimvar("normals")
+        self._normals = nv.GetAttr() if nv and self.mesh.surface.has_normals else None
+        self._curves = None
+        if curves is not None:
+            bc = UsdGeom.BasisCurves(self._stage.GetPrimAtPath(f"/{o['name']}/Curvenet"))
+            self._curves = (bc.GetPointsAttr(), bc.GetExtentAttr(), np.asarray(bc.GetCurveVertexCountsAttr().Get()),
+                            0.5 * float(bc.GetWidthsAttr().Get()[0]))
+
+    def _next(self, k: int, points, curves) -> None:
+        try:
+            frame = _frames_array(self.mesh, [points])[0]
+            if (curves is None) != (self._curves is None):
+                raise CurvenetError(f"frame {k}: curves are given for some frames only")
+            if curves is not None:
+                counts, pts = _curve_arrays([curves], 1)
+                if not np.array_equal(counts, self._curves[2]):
+                    raise CurvenetError(f"frame {k}: curve point counts {counts.tolist()} differ from frame 0's "
+                                        f"{self._curves[2].tolist()}; the curvenet's sampling must be the same "
+                                        "in every frame")
+        except (MeshError, CurvenetError) as e:
+            raise type(e)(f"{self.path}: {str(e).replace('frame 0', f'frame {k}', 1)}") from None
+        tc = Usd.TimeCode(self.start + k)
+        self._points.Set(Vt.Vec3fArray.FromNumpy(frame), tc)
+        self._extent.Set(_extent(frame), tc)
+        if self._normals is not None:
+            n = self.mesh.surface.posed_normals(self.mesh, frame).astype(np.float32)
+            self._normals.Set(Vt.Vec3fArray.FromNumpy(n), tc)
+        if curves is not None:
+            self._curves[0].Set(Vt.Vec3fArray.FromNumpy(pts[0]), tc)
+            self._curves[1].Set(_extent(pts[0], self._curves[3]), tc)
+
+    def __exit__(self, kind, error, trace) -> bool:
+        commit, self._commit = self._commit, None
+        try:
+            if kind is None:
+                if self.count == 0:
+                    raise MeshError(f"{self.path}: no frames to write")
+                if self.count > 1:
+                    # As write_animation writes several frames: time samples only.
+                    for attr in (self._points, self._extent, self._normals,
+                                 *(self._curves[:2] if self._curves else ())):
+                        if attr is not None:
+                            attr.ClearDefault()
+                self._stage.SetEndTimeCode(self.start + self.count - 1)
+                self._stage.Save()
+        except BaseException:
+            self._release()
+            commit.__exit__(*sys.exc_info())
+            raise
+        self._release()
+        return bool(commit.__exit__(kind, error, trace))
+
+    def _release(self) -> None:
+        # The layer must be closed before its file is renamed or removed.
+        self._stage = self._points = self._extent = self._normals = self._curves = None
 
 
 # -- reading --------------------------------------------------------------

@@ -428,3 +428,48 @@ def test_material_colours_reach_the_preview_surface(tmp_path, mixed):
     back = io.read_mesh(tmp_path / "c.usda").surface.material_colors
     assert set(back) == {"red", "blue"} and np.allclose(back["blue"], (0.1, 0.1, 0.9))
     assert usd.check_compliance(tmp_path / "c.usda") == []
+
+
+# -- AnimationWriter: frame by frame, the same file ------------------------------
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdc"])
+def test_animation_writer_matches_write_animation(tmp_path, surfaced, frames, curves, ext, monkeypatch):
+    monkeypatch.setattr(usd.AnimationWriter, "SAVE_EVERY", 2)   # save mid-way, as long takes do
+    whole, streamed = tmp_path / f"whole{ext}", tmp_path / f"streamed{ext}"
+    usd.write_animation(whole, surfaced, frames, curves=curves, fps=30, start_frame=7)
+    with usd.AnimationWriter(streamed, surfaced, fps=30, start_frame=7) as w:
+        for f, c in zip(frames, curves):
+            w.add(f, c)
+    a, b = open_stage(whole), open_stage(streamed)
+    assert (b.GetStartTimeCode(), b.GetEndTimeCode(), b.GetTimeCodesPerSecond()) == (7, 9, 30)
+    for prim, attr in (("/face/Mesh", "points"), ("/face/Mesh", "extent"), ("/face/Mesh", "primvars:normals"),
+                       ("/face/Curvenet", "points"), ("/face/Curvenet", "extent")):
+        x, y = a.GetPrimAtPath(prim).GetAttribute(attr), b.GetPrimAtPath(prim).GetAttribute(attr)
+        assert x.GetTimeSamples() == y.GetTimeSamples() == [7, 8, 9]
+        assert y.Get() is None          # time samples only, as write_animation writes them
+        for t in (7, 8, 9):
+            assert np.array_equal(np.asarray(x.Get(t)), np.asarray(y.Get(t))), (prim, attr, t)
+    st = UsdGeom.PrimvarsAPI(b.GetPrimAtPath("/face/Mesh")).GetPrimvar("st")
+    assert st.IsIndexed()
+    assert usd.check_compliance(streamed) == []
+
+
+def test_animation_writer_leaves_nothing_on_error(tmp_path, mixed, frames, curves):
+    out = tmp_path / "a.usdc"
+    usd.write_mesh_usd(out, mixed)
+    before = out.read_bytes()
+    with pytest.raises(MeshError, match=r"a\.usdc: frame 2 has shape \(3, 3\)"):
+        with usd.AnimationWriter(out, mixed) as w:
+            w.add(frames[0], curves[0])
+            w.add(frames[1], curves[1])
+            w.add(frames[2][:3], curves[2])
+    assert out.read_bytes() == before and listing(tmp_path) == ["a.usdc"]
+    with pytest.raises(CurvenetError, match="frame 1: curve point counts"):
+        with usd.AnimationWriter(tmp_path / "b.usdc", mixed) as w:
+            w.add(frames[0], curves[0])
+            w.add(frames[1], curves[1][:1])
+    with pytest.raises(MeshError, match="no frames to write"):
+        with usd.AnimationWriter(tmp_path / "c.usdc", mixed):
+            pass
+    assert listing(tmp_path) == ["a.usdc"]
