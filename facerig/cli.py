@@ -30,9 +30,9 @@ def export_pose(rig, path: Path, points: np.ndarray, curves=None) -> None:
     from .io import write_mesh
     from .usd import write_animation
     poses = points if isinstance(points, list) else [points]
-    if curves is None and len(poses) == 1 and hasattr(rig, "curve_polylines"):
-        curves = [rig.curve_polylines()]
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
+        if curves is None and len(poses) == 1 and hasattr(rig, "curve_polylines"):
+            curves = [rig.curve_polylines()]
         write_animation(path, rig.mesh, poses, primvars=dict(rig.parametrization), curves=curves)
     elif len(poses) == 1:
         write_mesh(path, rig.mesh, points=poses[0])

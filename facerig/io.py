@@ -803,6 +803,13 @@ def _obj_name(name: str) -> str:
     return " ".join(name.split())
 
 
+def _shortest_rows(prefix: str, values: np.ndarray) -> bytes:
+    # The shortest text that reads back to the same float: UVs read from a
+    # file are written back as the file spelled them (0.480491, not %.17g's
+    # 0.48049100000000001).
+    return "".join(prefix + " ".join(map(repr, row)) + "\n" for row in values.tolist()).encode("ascii")
+
+
 def _write_obj_surface(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
     """OBJ with the mesh's surface data: ``mtllib``, ``vt``, ``vn``, ``o``/``g``/``usemtl`` runs."""
     surf = mesh.surface
@@ -812,10 +819,10 @@ def _write_obj_surface(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
     f.write(_format_rows("v ", mesh.points, _FLOAT))
     fields = [mesh.face_indices + 1]
     if surf.has_uvs:
-        f.write(_format_rows("vt ", surf.uvs, _FLOAT))
+        f.write(_shortest_rows("vt ", surf.uvs))
         fields.append(surf.uv_indices + 1)
     if normals is not None:
-        f.write(_format_rows("vn ", normals, _FLOAT))
+        f.write(_shortest_rows("vn ", normals))
         fields.append(surf.normal_indices + 1)
     corner = {1: "%d", 2: "%d/%d" if surf.has_uvs else "%d//%d", 3: "%d/%d/%d"}[len(fields)]
     uniq, inv = np.unique(mesh.face_counts, return_inverse=True)

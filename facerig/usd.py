@@ -6,11 +6,18 @@ default prim ``/<name>`` (``Xform``) holding
 
 - ``Mesh`` (``UsdGeomMesh``): ``faceVertexCounts``/``faceVertexIndices``,
   ``points`` and ``extent`` (time-sampled for animation), subdivision
-  ``none``, weight maps as vertex primvars ``primvars:facerig:<map>``;
+  ``none`` (or the input's), weight maps as vertex primvars
+  ``primvars:facerig:<map>``; the mesh's :class:`~facerig.surface.Surface`:
+  ``primvars:st`` (texCoord2f, faceVarying, indexed), ``primvars:normals``
+  (recomputed per frame), ``GeomSubset`` children of families
+  ``materialBind`` (each bound to a Material), ``group`` and ``object``;
+- ``Materials`` (``Scope``): one ``Material`` per material name, a
+  ``UsdPreviewSurface`` with the input's diffuse colour where known;
 - ``Curvenet`` (``UsdGeomBasisCurves``, linear), the dense curve samples.
 
 Stages are built in memory and exported to a temporary file that replaces
-the target only once written (:func:`facerig.io.atomic_path`).
+the target only once written (:func:`facerig.io.atomic_path`);
+:class:`AnimationWriter` instead grows a crate file frame by frame.
 """
 
 from __future__ import annotations
