@@ -13,7 +13,8 @@ written as CSV. Then, in one process:
 - the pieces: CSV read, ``bake`` (poses + curvenet), USD write;
 - memory: peak RSS of two fresh processes writing the same take, the command
   (frames streamed into the file, :class:`facerig.usd.AnimationWriter`) and
-  ``bake`` then ``write_animation`` (every frame held), from ``os.wait4``.
+  ``bake`` then ``write_animation`` (every frame held), each child's own
+  ``VmHWM``.
 
 The machine is shared, so CPU seconds (``time.process_time``) are given next
 to wall seconds. Run ``python -m benchmarks.animate``; writes
@@ -88,16 +89,32 @@ def whole(rig_path: str, take_path: str, out: str) -> None:
     write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=nets, fps=take.rate)
 
 
-def child_peak_mb(args: list[str]) -> float:
-    """Peak RSS (MB) of one child process running ``python args``."""
+_PEAK_WRAPPER = """
+import atexit, runpy, sys
+def report():
+    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]
+    sys.__stdout__.write('peak-kB ' + hwm + chr(10))
+atexit.register(report)
+module, sys.argv = sys.argv[1], sys.argv[1:]
+runpy.run_module(module, run_name='__main__', alter_sys=True)
+"""
+
+
+def child_peak_mb(module: str, args: list[str]) -> float:
+    """Peak RSS (MB) of ``python -m module args`` in a fresh process.
+
+    Read from the child's own ``VmHWM`` at exit: a child's ``ru_maxrss``
+    starts at its parent's size (Linux carries the pre-exec high-water mark
+    over), which here is the large benchmark process itself.
+    """
     import subprocess
     root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, *args], cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(args)} exited with {proc.returncode}")
-    return usage.ru_maxrss / 1024.0
+    proc = subprocess.run([sys.executable, "-c", _PEAK_WRAPPER, module, *args], cwd=root, text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    peak = [line for line in proc.stdout.splitlines() if line.startswith("peak-kB ")]
+    if proc.returncode != 0 or not peak:
+        raise RuntimeError(f"python -m {module} {' '.join(args)} exited with {proc.returncode}")
+    return int(peak[-1].split()[1]) / 1024.0
 
 
 def measure() -> dict:
@@ -146,10 +163,9 @@ def measure() -> dict:
         del points, nets
         progress("animate: peak memory of the streamed command and of the held frames, one process each")
         rig_file, take_file = str(tmp / "ict.rig.json"), str(tmp / "take.csv")
-        peaks = {"streamed": child_peak_mb(["-m", "facerig", "animate", rig_file, "--arkit", take_file,
-                                            "--out", str(tmp / "s.usdc")]),
-                 "held": child_peak_mb(["-m", "benchmarks.animate", "--whole", rig_file, take_file,
-                                        str(tmp / "h.usdc")])}
+        peaks = {"streamed": child_peak_mb("facerig", ["animate", rig_file, "--arkit", take_file,
+                                                       "--out", str(tmp / "s.usdc")]),
+                 "held": child_peak_mb("benchmarks.animate", ["--whole", rig_file, take_file, str(tmp / "h.usdc")])}
     return {"label": label, "points": rig.mesh.n_points, "frames": n, "command": command, "read": read,
             "load": os.getloadavg()[0],
             "baseline": baseline, "bake": baked, "write": written, "mb": size, "rss": peak_rss_mb(),
