@@ -173,6 +173,7 @@ def measure() -> dict:
 
 
 def markdown(r: dict) -> str:
+    from facerig.usd import AnimationWriter
     n = r["frames"]
     fps = lambda s: n / s  # noqa: E731
     m = machine()
@@ -206,13 +207,13 @@ def markdown(r: dict) -> str:
     lines += ["", f"Output {r['mb']:.1f} MB; load average {r['load']:.1f} at the end of the run.", "",
               f"Peak RSS writing the take, one fresh process each: `facerig animate` (frames streamed into the "
               f"file) {pk['streamed']:.0f} MB, `bake` then `write_animation` (every frame held) "
-              f"{pk['held']:.0f} MB ({pk['held'] / pk['streamed']:.2f} ×); the streamed peak does not grow "
-              "with the take's length.", "",
+              f"{pk['held']:.0f} MB ({pk['held'] / pk['streamed']:.2f} ×); the streamed process holds at most the "
+              f"{AnimationWriter.SAVE_EVERY} frames between two saves of the file, the other all of them.", "",
               f"Per frame the rig's own nodes are the cost: in CPU time `bake` (posing plus the curvenet) is "
               f"{r['bake'][1] / r['baseline'][1]:.2f} × `rig.pose` alone, reading the take "
               f"{r['read'][1] / r['baseline'][1]:.3f} × and writing the USD {r['write'][1] / r['baseline'][1]:.2f} ×. "
               f"The command runs at {n / cpu:.0f} frames/s of CPU time ({n / cpu / 20:.1f} × the 20 frames/s "
-              "asked for). CPU seconds count every thread, so on an idle machine the wall-clock rate is at least "
+              "asked for). CPU seconds count every thread, so on an idle machine the wall-clock rate should be about "
               "that; here it is lower by the share of the two cores the run got.", ""]
     return "\n".join(lines)
 
