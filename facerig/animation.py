@@ -496,7 +496,8 @@ def bake(rig, frames: Sequence[Mapping[str, float]], progress: Callable[[int], N
 
 
 def write_frames(path: str | os.PathLike, rig, frames: Sequence[Mapping[str, float]], *, fps: float = 24.0,
-                 start_frame: int = 1, progress: Callable[[int], None] | None = None) -> None:
+                 start_frame: int = 1, progress: Callable[[int], None] | None = None,
+                 meters_per_unit: float = 0.01, up_axis: str = "Y") -> None:
     """Pose a rig frame by frame straight into one USD file (flat memory for ``.usdc``).
 
     What :func:`bake` then :func:`facerig.usd.write_animation` would write,
@@ -519,6 +520,8 @@ def write_frames(path: str | os.PathLike, rig, frames: Sequence[Mapping[str, flo
         Time code of the first frame.
     progress : callable, optional
         Called with the number of frames done after each one.
+    meters_per_unit, up_axis
+        The stage's units and up axis (as :func:`facerig.usd.write_animation`).
 
     Examples
     --------
@@ -535,7 +538,7 @@ def write_frames(path: str | os.PathLike, rig, frames: Sequence[Mapping[str, flo
     polylines = getattr(rig, "curve_polylines", None)
     maps = getattr(rig, "parametrization", None)
     with AnimationWriter(path, rig.mesh, primvars=None if maps is None else dict(maps), fps=fps,
-                         start_frame=start_frame) as writer:
+                         start_frame=start_frame, meters_per_unit=meters_per_unit, up_axis=up_axis) as writer:
         for k, values in enumerate(frames):
             writer.add(rig.pose(**values), None if polylines is None else polylines())
             if progress is not None:
