@@ -473,3 +473,22 @@ def test_animation_writer_leaves_nothing_on_error(tmp_path, mixed, frames, curve
         with usd.AnimationWriter(tmp_path / "c.usdc", mixed):
             pass
     assert listing(tmp_path) == ["a.usdc"]
+
+
+def test_normals_follow_the_mesh_transform(tmp_path, mixed):
+    # A parent turned a quarter about x: points and normals come back in world space.
+    path = str(tmp_path / "turned.usda")
+    stage = Usd.Stage.CreateNew(path)
+    xf = UsdGeom.Xform.Define(stage, "/root")
+    xf.AddRotateXOp().Set(90.0)
+    geom = UsdGeom.Mesh.Define(stage, "/root/m")
+    geom.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(mixed.points.astype(np.float32)))
+    geom.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(mixed.face_counts.astype(np.int32)))
+    geom.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mixed.face_indices.astype(np.int32)))
+    geom.CreateNormalsAttr(Vt.Vec3fArray([(0, 0, 1)] * mixed.n_points))
+    geom.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    stage.Save()
+    m = io.read_mesh(path)
+    assert np.allclose(m.points[:, 1], -mixed.points[:, 2], atol=1e-6)
+    n = m.surface.normals[m.surface.normal_indices]
+    assert np.allclose(n, [0, -1, 0], atol=1e-6)
