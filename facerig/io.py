@@ -1152,12 +1152,15 @@ _KD = re.compile(r"^[ \t]*Kd[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 def _mtl_colors(path: Path, libs: tuple[str, ...]) -> dict[str, tuple[float, float, float]]:
     """Each material's ``Kd`` from the OBJ's ``.mtl`` files, where they can be read.
 
-    A missing or broken material file costs only its colours (a warning),
-    never the mesh.
+    A material file that is not there (OBJs often travel without theirs)
+    costs only its colours, quietly; one that is there but unreadable, with a
+    warning. Never the mesh.
     """
     colors: dict[str, tuple[float, float, float]] = {}
     for lib in libs:
         mtl = path.parent / lib
+        if not mtl.exists():
+            continue
         try:
             text = mtl.read_text(encoding="utf-8", errors="replace")
         except OSError as e:

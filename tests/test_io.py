@@ -687,14 +687,20 @@ def test_ict_obj_surface_round_trip(tmp_path):
     assert "mtllib ICTFaceModelMaterial.mtl" in (tmp_path / "posed.obj").read_text()[:200]
 
 
-def test_mtl_colours_are_read_and_a_missing_library_only_warns(tmp_path):
+def test_mtl_colours_are_read_and_a_missing_library_costs_only_them(tmp_path):
     write(tmp_path, "parts.mtl", "# mat\nnewmtl M Skin\nNs 10\nKd 0.8 0.5 0.4\nnewmtl teeth%1\nKd 0.9 0.9 0.85\n")
     m = io.read_mesh(write(tmp_path, "s.obj", SURFACED))
     assert m.surface.material_colors == {"M Skin": (0.8, 0.5, 0.4), "teeth%1": (0.9, 0.9, 0.85)}
     (tmp_path / "parts.mtl").unlink()
+    (tmp_path / "parts.mtl").mkdir()
     with pytest.warns(UserWarning, match="material library 'parts.mtl' cannot be read"):
         m = io.read_mesh(tmp_path / "s.obj")
     assert m.surface.material_colors == {} and m.surface.face_sets["material"].names == ("M Skin", "teeth%1")
+    (tmp_path / "parts.mtl").rmdir()
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no .mtl at all: names kept, no warning
+        assert io.read_mesh(tmp_path / "s.obj").surface.material_colors == {}
 
 
 def test_obj_indented_surface_lines(tmp_path):
