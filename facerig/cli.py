@@ -431,7 +431,8 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("rig")
     src = a.add_mutually_exclusive_group(required=True)
     src.add_argument("--arkit", metavar="TAKE.csv", help="ARKit / Live Link Face blendshape CSV")
-    src.add_argument("--keys", metavar="KEYS.json", help='keyed controls {"fps": 24, "controls": {name: [[frame, value], ...]}}')
+    src.add_argument("--keys", metavar="KEYS.json",
+                     help='keyed controls {"fps": 24, "controls": {name: [[frame, value], ...]}}')
     a.add_argument("--out", required=True, help=".usda/.usdc/.usd")
     a.add_argument("--fps", type=float, help="output frame rate (default: the take's or the keys' own)")
     a.add_argument("--start", type=int, help="time code of the first frame (default 1, or the first key)")

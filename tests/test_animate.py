@@ -370,7 +370,8 @@ def test_faces_the_rig_removes_take_their_surface_along(tmp_path):
     vt, corners, mtl = _obj_reference(src)
     keep = np.ones(len(mtl), bool)
     keep[removed] = False
-    assert cli.main(["pose", str(tmp_path / "mp.rig.json"), "--expression", "ah", "--out", str(tmp_path / "ah.obj")]) == 0
+    assert cli.main(["pose", str(tmp_path / "mp.rig.json"), "--expression", "ah",
+                     "--out", str(tmp_path / "ah.obj")]) == 0
     vt2, corners2, mtl2 = _obj_reference(tmp_path / "ah.obj")
     assert np.array_equal(vt2, vt)
     assert np.array_equal(corners2, corners[np.repeat(keep, 3)])

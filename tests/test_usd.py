@@ -309,7 +309,8 @@ def surfaced(mixed) -> PolyMesh:
     c = mixed.face_indices.size
     surface = Surface(uvs=np.arange(2 * c, dtype=float).reshape(-1, 2) / (2 * c),
                       uv_indices=np.arange(c)[::-1].copy(),
-                      normals=np.tile([0.0, 0.0, 1.0], (2, 1)), normal_indices=np.r_[np.zeros(8), np.ones(8)].astype(int),
+                      normals=np.tile([0.0, 0.0, 1.0], (2, 1)),
+                      normal_indices=np.r_[np.zeros(8), np.ones(8)].astype(int),
                       face_sets={"material": FaceLabels(("skin", "my mat.001"), [0, 1, 1, 0]),
                                  "group": FaceLabels(("lips",), [-1, 0, 0, -1])},
                       subdivision_scheme="catmullClark")
