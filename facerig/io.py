@@ -1063,6 +1063,22 @@ def _obj_corner_fields(frows: list[bytes], n_corners: int) -> tuple[np.ndarray |
     return (vt if vt.any() else None), (vn if vn.any() else None)
 
 
+_DECIMALS = re.compile(rb"^[-+]?\d*\.(\d+)$")
+
+
+def _decimals(rows: list[bytes]) -> int | None:
+    """The one count of decimals every number in ``rows`` has (``0.177270``: 6), or None."""
+    seen = set()
+    for tok in b" ".join(rows).split():
+        m = _DECIMALS.match(tok)
+        if m is None:
+            return None
+        seen.add(len(m.group(1)))
+        if len(seen) > 1:
+            return None
+    return seen.pop() if seen and max(seen) <= 17 else None
+
+
 def _obj_resolve(path: Path, data: bytes, raw: np.ndarray, table_pattern: re.Pattern, n_table: int,
                  counts: np.ndarray, what: str) -> np.ndarray | None:
     """0-based table indices from OBJ's 1-based (or negative, relative) ones; None if some corner lacks one."""
@@ -1140,6 +1156,7 @@ def _obj_surface(path: Path, data: bytes, frows: list[bytes], counts: np.ndarray
         resolved = _obj_resolve(path, data, raw, pattern, len(values), counts, what)
         if resolved is not None:
             kw[table], kw[idx] = values, resolved
+            kw["uv_decimals" if table == "uvs" else "normal_decimals"] = _decimals(pattern.findall(data))
     libs = tuple(m.group(1).decode("utf-8", errors="replace") for m in _MTLLIB.finditer(data))
     return Surface(**kw, face_sets=_obj_face_sets(data, len(counts)), material_libraries=libs,
                    material_colors=_mtl_colors(path, libs))
@@ -1187,10 +1204,19 @@ def _obj_name(name: str) -> str:
     return " ".join(name.split())
 
 
-def _shortest_rows(prefix: str, values: np.ndarray) -> bytes:
-    # The shortest text that reads back to the same float: UVs read from a
-    # file are written back as the file spelled them (0.480491, not %.17g's
-    # 0.48049100000000001).
+def _shortest_rows(prefix: str, values: np.ndarray, decimals: int | None = None) -> bytes:
+    """Rows in the input's own spelling where that is exact, else the shortest exact text.
+
+    With ``decimals`` (every number of the input had that many), ``%.{d}f``
+    gives back the input's text when it reads back to the same floats; else
+    each number is its shortest round-trip text (0.480491, not %.17g's
+    0.48049100000000001).
+    """
+    if decimals is not None:
+        text = _format_rows(prefix, values, f"%.{decimals}f")
+        back = _numbers(text.replace(prefix.encode("ascii"), b" "), np.float64)
+        if back is not None and back.size == values.size and np.array_equal(back.reshape(values.shape), values):
+            return text
     return "".join(prefix + " ".join(map(repr, row)) + "\n" for row in values.tolist()).encode("ascii")
 
 
@@ -1203,10 +1229,10 @@ def _write_obj_surface(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
     f.write(_format_rows("v ", mesh.points, _FLOAT))
     fields = [mesh.face_indices + 1]
     if surf.has_uvs:
-        f.write(_shortest_rows("vt ", surf.uvs))
+        f.write(_shortest_rows("vt ", surf.uvs, surf.uv_decimals))
         fields.append(surf.uv_indices + 1)
     if normals is not None:
-        f.write(_shortest_rows("vn ", normals))
+        f.write(_shortest_rows("vn ", normals, surf.normal_decimals if normals is surf.normals else None))
         fields.append(surf.normal_indices + 1)
     corner = {1: "%d", 2: "%d/%d" if surf.has_uvs else "%d//%d", 3: "%d/%d/%d"}[len(fields)]
     uniq, inv = np.unique(mesh.face_counts, return_inverse=True)

@@ -91,6 +91,10 @@ class Surface:
     material_colors : mapping of str to (float, float, float), optional
         Diffuse colour per material name (the ``.mtl``'s ``Kd``; a USD
         material's ``diffuseColor``), for the USD materials' shaders.
+    uv_decimals, normal_decimals : int, optional
+        How many decimals every ``vt`` / ``vn`` number of the input OBJ had
+        (None: not one count for all), so an OBJ writes them back as the
+        input spelled them.
 
     Examples
     --------
@@ -107,6 +111,8 @@ class Surface:
     subdivision_scheme: str | None = None
     material_libraries: tuple[str, ...] = ()
     material_colors: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    uv_decimals: int | None = None
+    normal_decimals: int | None = None
 
     def __post_init__(self):
         for table, idx, width in (("uvs", "uv_indices", 2), ("normals", "normal_indices", 3)):
@@ -146,6 +152,10 @@ class Surface:
                 raise MeshError(f"surface: material {name!r} colour must be three finite numbers, got {rgb!r}")
             colors[str(name)] = tuple(float(x) for x in c)
         object.__setattr__(self, "material_colors", colors)
+        for name in ("uv_decimals", "normal_decimals"):
+            d = getattr(self, name)
+            if d is not None and not (isinstance(d, (int, np.integer)) and 0 <= d <= 17):
+                raise MeshError(f"surface: {name} must be an integer in [0, 17] or None, got {d!r}")
 
     # -- queries ---------------------------------------------------------
 
@@ -251,7 +261,8 @@ class Surface:
         """
         data: dict = {"subdivision_scheme": self.subdivision_scheme,
                       "material_libraries": list(self.material_libraries), "face_sets": {},
-                      "material_colors": {k: list(v) for k, v in self.material_colors.items()}}
+                      "material_colors": {k: list(v) for k, v in self.material_colors.items()},
+                      "uv_decimals": self.uv_decimals, "normal_decimals": self.normal_decimals}
         for name in ("uvs", "uv_indices", "normals", "normal_indices"):
             a = getattr(self, name)
             if a is not None:
@@ -285,6 +296,7 @@ class Surface:
                     for k, v in dict(data.get("face_sets") or {}).items()}
             return cls(**kw, face_sets=sets, subdivision_scheme=data.get("subdivision_scheme"),
                        material_libraries=tuple(data.get("material_libraries") or ()),
-                       material_colors=dict(data.get("material_colors") or {}))
+                       material_colors=dict(data.get("material_colors") or {}),
+                       uv_decimals=data.get("uv_decimals"), normal_decimals=data.get("normal_decimals"))
         except (KeyError, TypeError, AttributeError, ValueError) as e:
             raise FormatError(f"surface: malformed ({e})") from None

@@ -317,6 +317,9 @@ def test_ict_rig_file_keeps_surface_and_posed_exports_carry_it(ict, tmp_path, ca
     vt2, corners2, mtl2 = _obj_reference(tmp_path / "jaw.obj")
     assert np.array_equal(vt2, vt) and np.array_equal(corners2, corners[keep_c])
     assert mtl2 == [mtl[f] for f in kept]
+    # As text too: the input's vt lines, usemtl and mtllib, as it spelled them.
+    lines = lambda p: [x for x in open(p) if x.startswith(("vt ", "usemtl", "mtllib"))]  # noqa: E731
+    assert lines(tmp_path / "jaw.obj") == lines(src)
     # And write_mesh straight from the loaded rig's mesh agrees.
     from rigs.face import load
     write_mesh(tmp_path / "direct.obj", load(path).mesh)

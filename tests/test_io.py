@@ -709,3 +709,19 @@ def test_obj_indented_surface_lines(tmp_path):
     s = io.read_mesh(tmp_path / "i.obj").surface
     assert s.uvs.tolist() == [[0, 0], [1, 0], [0, 1]] and s.uv_indices.tolist() == [0, 1, 2]
     assert s.face_sets["material"].names == ("skin",)
+
+
+def test_vt_written_as_the_input_spelled_them(tmp_path):
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.500000 0.250000\nvt 0.125000 1.000000\nvt 0.000000 0.333333\nf 1/1 2/2 3/3\n"
+    m = io.read_mesh(write(tmp_path, "d.obj", text))
+    assert m.surface.uv_decimals == 6
+    io.write_mesh(tmp_path / "posed.obj", m, points=m.points + 1)
+    assert [x for x in open(tmp_path / "posed.obj") if x.startswith("vt")] == text.splitlines(True)[3:6]
+    # Values the fixed format cannot hold exactly fall back to the shortest exact text.
+    s = m.surface
+    moved = m.with_surface(Surface(uvs=s.uvs + 1e-9, uv_indices=s.uv_indices, uv_decimals=6))
+    io.write_mesh(tmp_path / "moved.obj", moved)
+    assert np.array_equal(io.read_mesh(tmp_path / "moved.obj").surface.uvs, s.uvs + 1e-9)
+    # Mixed spellings give no count.
+    mixed_text = text.replace("vt 0.500000 0.250000", "vt 0.5 0.25")
+    assert io.read_mesh(write(tmp_path, "e.obj", mixed_text)).surface.uv_decimals is None
