@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -106,6 +107,126 @@ class Control:
         if self.clamp:
             return min(max(value, self.min), self.max)
         raise RigError(f"control {self.name!r}: value {value} outside [{self.min}, {self.max}]")
+
+
+@dataclass
+class FitResult:
+    """What :meth:`Rig.fit` found.
+
+    Attributes
+    ----------
+    values : dict of str to float
+        The fitted control values (every fitted control; others at defaults).
+    residual : float
+        RMS distance from the target over the fitted points, at ``values``,
+        through the rig's full output.
+    start_residual : float
+        The same at the controls' defaults.
+    error : float
+        Mean distance from the target over the fitted points the target moves
+        (more than 5 % of its largest move), over the target's mean
+        displacement there (0 is a perfect fit; 1 is as far as rest).
+    evaluations : int
+        Poses evaluated.
+    seconds : float
+        Wall time of the fit.
+    """
+
+    values: dict[str, float]
+    residual: float
+    start_residual: float
+    error: float
+    evaluations: int
+    seconds: float
+    controls: list[str] = field(default_factory=list)
+
+
+def moved_error(posed: np.ndarray, target: np.ndarray, rest: np.ndarray, mask: np.ndarray | None = None,
+                threshold: float = 0.05) -> float:
+    """Mean distance from a target over the points it moves, over its mean displacement there.
+
+    A point counts as moved when the target moves it more than ``threshold``
+    times its largest displacement (within ``mask``).
+
+    Parameters
+    ----------
+    posed, target, rest : (N, 3) array_like
+    mask : (N,) bool array, optional
+        The points considered (all by default).
+    threshold : float
+
+    Returns
+    -------
+    float
+        0 for a perfect match, 1 for the rest pose (its error is the
+        displacement itself); NaN if the target moves nothing.
+
+    Examples
+    --------
+    >>> rest = np.zeros((3, 3)); target = np.array([[1.0, 0, 0], [2.0, 0, 0], [0, 0, 0]])
+    >>> moved_error(rest, target, rest), moved_error(target, target, rest)
+    (1.0, 0.0)
+    """
+    posed, target, rest = (np.asarray(a, float) for a in (posed, target, rest))
+    disp = np.linalg.norm(target - rest, axis=1)
+    keep = np.ones(len(disp), bool) if mask is None else np.asarray(mask, bool)
+    if not keep.any() or disp[keep].max() <= 0:
+        return float("nan")
+    moved = keep & (disp > threshold * disp[keep].max())
+    return float(np.linalg.norm(posed - target, axis=1)[moved].mean() / disp[moved].mean())
+
+
+def _bounded_levenberg_marquardt(residual, x: np.ndarray, r: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                                 tolerance: float, max_evaluations: int) -> np.ndarray:
+    """Minimise ``|residual(x)|²`` over ``lo <= x <= hi`` from ``x`` (with ``r = residual(x)``).
+
+    Each iteration takes a forward-difference Jacobian (backward at an upper
+    bound; steps of a thousandth of each range: small against the shapes,
+    large against the solves' round-off), then damped steps
+    ``min |J dx + r|² + λ|diag(JᵀJ)^½ dx|²`` within the bounds, λ shrinking
+    after a step that lowers the cost and growing after one that does not.
+    """
+    from scipy.optimize import lsq_linear
+
+    n = len(x)
+    h = 1e-3 * np.maximum(hi - lo, 1e-12)
+    cost = float(r @ r)
+    lam, evaluations = 1e-3, 0
+    while evaluations + n + 1 <= max_evaluations:
+        J = np.empty((len(r), n), order="F")
+        for j in range(n):
+            step = h[j] if x[j] + h[j] <= hi[j] else -h[j]
+            xj = x.copy()
+            xj[j] += step
+            J[:, j] = (residual(xj) - r) / step
+        evaluations += n
+        # Most of a head is out of every control's reach (held, or gated to
+        # rest): those rows are exactly 0 and only cost time in JᵀJ.
+        live = np.flatnonzero(np.any(J != 0.0, axis=1))
+        J = J[live]
+        # einsum, not BLAS: a tall, thin product that multithreaded BLAS runs
+        # up to a thousand times slower on a busy machine (measured: 2 ms → 2 s).
+        JtJ = np.einsum("ki,kj->ij", J, J, optimize=False)
+        Jtr = np.einsum("ki,k->i", J, r[live], optimize=False)
+        scale = np.maximum(np.diag(JtJ), 1e-12 * max(np.diag(JtJ).max(), 1e-300))
+        improved = False
+        while evaluations < max_evaluations and lam < 1e8:
+            # |J dx + r|² = dxᵀJᵀJ dx + 2 dxᵀJᵀr + |r|²: a small bounded problem in the factor of JᵀJ + λD.
+            A = np.linalg.cholesky(JtJ + lam * np.diag(scale)).T
+            dx = lsq_linear(A, -np.linalg.solve(A.T, Jtr), bounds=(lo - x, hi - x), method="bvls").x
+            x_new = np.clip(x + dx, lo, hi)
+            r_new = residual(x_new)
+            evaluations += 1
+            c_new = float(r_new @ r_new)
+            if c_new < cost:
+                improved = True
+                done = cost - c_new <= tolerance * cost
+                x, r, cost, lam = x_new, r_new, c_new, max(lam / 4.0, 1e-9)
+                break
+            lam *= 4.0
+        if not improved or done:
+            break
+    return x
 
 
 class Rig:
@@ -281,6 +402,154 @@ class Rig:
                 except GraphError as e:
                     raise RigError(f"control {name!r} drives {port}: {e}") from e
             self._values[name] = value
+
+    # ---- fitting
+
+    def _fit_output(self) -> str:
+        """The graph output :meth:`fit` differentiates through (the rig's output here;
+        a subclass may name an earlier, smoother and cheaper one)."""
+        return self._output
+
+    def fit(self, target_points: Any, controls: Iterable[str] | None = None, mask: Any = None, *,
+            start: Mapping[str, float] | None = None, tolerance: float = 1e-4,
+            max_evaluations: int = 300) -> FitResult:
+        """The control values whose pose best reproduces a target, within the control ranges.
+
+        Bounded nonlinear least squares over the points' positions:
+        Levenberg–Marquardt steps, each a bounded linear least-squares
+        problem in the controls (``scipy.optimize.lsq_linear`` on the damped
+        normal equations, so a control at its bound stays there or leaves it
+        in one step), with a finite-difference Jacobian: each column poses one
+        control a step away, and the graph recomputes only what that control
+        drives. Face rigs are nearly linear in their lip controls, so a few
+        steps suffice. The
+        derivative is taken through :meth:`_fit_output` (for the face rig, the
+        gated Profile Mover, before the lip-contact and untangle clean-ups,
+        which are not smooth); the reported residual is through the full
+        output. On return the rig is posed at the fitted values.
+
+        Parameters
+        ----------
+        target_points : (N, 3) array_like
+            A target of the rig's connectivity (a sculpt, a scan in
+            correspondence, a blendshape).
+        controls : iterable of str, optional
+            The controls to fit (default: every control that drives an input
+            and has a range); the others stay at their defaults.
+        mask : (N,) bool or int array, optional
+            The points whose distance counts (default: all).
+        start : mapping of str to float, optional
+            Starting values (default: the controls' defaults).
+        tolerance : float
+            Relative decrease of the cost below which the search stops.
+        max_evaluations : int
+            Bound on the poses the search evaluates, the Jacobian's included
+            (so about this over the number of controls + 1 iterations).
+
+        Returns
+        -------
+        FitResult
+
+        Raises
+        ------
+        RigError
+            For a target of the wrong shape or with non-finite numbers, a bad
+            mask, an unknown control, or nothing to fit.
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)), contact=False, untangle=False)
+        >>> target = rig.pose(jaw_open=0.4, smile_l=0.7).copy()
+        >>> r = rig.fit(target, controls=["jaw_open", "smile_l", "smile_r"])
+        >>> [round(r.values[k], 2) for k in ("jaw_open", "smile_l", "smile_r")]
+        [0.4, 0.7, 0.0]
+        """
+        t0 = time.perf_counter()
+        shape = np.shape(self.pose())
+        try:
+            target = np.array(target_points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise RigError("fit: target points must be an (N, 3) array of numbers") from None
+        if target.shape != shape:
+            raise RigError(f"fit: target points have shape {target.shape}, the rig's pose has {shape}")
+        if not np.isfinite(target).all():
+            bad = int(np.flatnonzero(~np.isfinite(target).all(axis=1))[0])
+            raise RigError(f"fit: target point {bad} is not finite")
+        idx = self._fit_points(mask, shape[0])
+        if controls is None:
+            names = [n for n, c in self._controls.items() if self._inputs.get(n) and c.max > c.min]
+        else:
+            if isinstance(controls, str):
+                controls = [controls]
+            names = [self._control(n).name for n in controls]
+            flat = [n for n in names if self._controls[n].max <= self._controls[n].min]
+            if flat:
+                raise RigError(f"fit: control {flat[0]!r} has an empty range")
+        if not names:
+            raise RigError("fit: no control to fit")
+        lo = np.array([self._controls[n].min for n in names])
+        hi = np.array([self._controls[n].max for n in names])
+        x0 = np.array([self._controls[n].default for n in names])
+        for n, v in (start or {}).items():
+            if n in names:
+                x0[names.index(n)] = self._control(n).check(v)
+        defaults = {n: c.default for n, c in self._controls.items()}
+        port = self._fit_output()
+        goal = target[idx]
+        calls = [0]
+
+        def set_values(x):
+            values = dict(defaults)
+            values.update(zip(names, (float(v) for v in np.clip(x, lo, hi))))
+            self._apply(values)
+
+        def residual(x):
+            calls[0] += 1
+            set_values(x)
+            return (np.asarray(self._graph.get(port))[idx] - goal).ravel()
+
+        x, r = x0, residual(x0)
+        start_res = self._rms(np.asarray(self.pose(**{n: float(v) for n, v in zip(names, x0)}))[idx] - goal)
+        x = _bounded_levenberg_marquardt(residual, x, r, lo, hi, tolerance, max_evaluations)
+        values = {n: float(v) for n, v in zip(names, np.clip(x, lo, hi))}
+        posed = np.asarray(self.pose(**values))
+        if self._rest_points is not None and self._rest_points.shape == shape:
+            rest = self._rest_points
+        else:
+            rest = np.asarray(self.pose())
+            self.pose(**values)
+        keep = np.zeros(shape[0], bool)
+        keep[idx] = True
+        return FitResult(values, self._rms(posed[idx] - goal), start_res,
+                         moved_error(posed, target, rest, keep), calls[0] + 2,
+                         time.perf_counter() - t0, names)
+
+    @staticmethod
+    def _rms(d: np.ndarray) -> float:
+        return float(np.sqrt((np.asarray(d) ** 2).sum(axis=-1).mean())) if len(d) else 0.0
+
+    @staticmethod
+    def _fit_points(mask: Any, n: int) -> np.ndarray:
+        """Indices of the points a fit counts, from a boolean or index mask."""
+        if mask is None:
+            return np.arange(n)
+        m = np.asarray(mask)
+        if m.dtype == bool:
+            if m.shape != (n,):
+                raise RigError(f"fit: a boolean mask needs shape ({n},), got {m.shape}")
+            idx = np.flatnonzero(m)
+        elif np.issubdtype(m.dtype, np.integer) and m.ndim == 1:
+            if len(m) and (m.min() < 0 or m.max() >= n):
+                bad = int(m[(m < 0) | (m >= n)][0])
+                raise RigError(f"fit: mask index {bad} is outside 0..{n - 1}")
+            idx = np.unique(m)
+        else:
+            raise RigError(f"fit: mask must be (N,) bool or a 1-D array of point indices, got dtype {m.dtype}")
+        if not len(idx):
+            raise RigError("fit: the mask selects no point")
+        return idx
 
     # ---- saving
 

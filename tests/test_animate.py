@@ -62,8 +62,9 @@ def test_take_timing_rate_and_columns(tmp_path):
     assert take.rate == 60 and take.duration == pytest.approx(3.0)
     assert np.allclose(take.times, np.arange(181) / 60)
     assert np.allclose(take.weights["jawOpen"], np.arange(181) / 180, atol=1e-6)
-    # Eyes, brows, head and the mouth shapes the face rig has no control for are listed.
-    assert "EyeBlinkLeft" in take.ignored and "HeadYaw" in take.ignored and "MouthClose" in take.ignored
+    # Eyes, brows, head and any shape the face rig's ARKit table lacks are listed.
+    assert "EyeBlinkLeft" in take.ignored and "HeadYaw" in take.ignored and "BrowInnerUp" in take.ignored
+    assert set(take.ignored) == {h for h in LIVE_LINK if face_rig_shape(h) is None}
     assert "JawOpen" not in take.ignored and len(take.weights) == len(ARKIT)
     # Resampled to 24 fps: linear in time, so the ramp stays a ramp.
     frames = take.sample(24)
@@ -351,7 +352,9 @@ def test_ict_ten_second_take(ict, tmp_path, capsys):
     gap = lambda p: (fr.to_local(p[lv["upper_lip_center"]]) - fr.to_local(p[lv["lower_lip_center"]]))[1]  # noqa: E731
     assert gap(P(3)) - gap(rest) > 0.3 * a
     assert fr.to_local(P(3)[lv["chin"]])[1] < fr.to_local(rest[lv["chin"]])[1] - 0.3 * a
-    # MouthSmileLeft 1 (t = 7 s): the +x corner rises, the other barely moves.
+    # MouthSmileLeft 1 (t = 7 s): the rig's own ARKit pose; the +x corner rises, the other barely moves.
+    if hasattr(rig, "pose_arkit"):
+        assert np.allclose(P(7), rig.pose_arkit({"MouthSmileLeft": 1.0}), atol=1e-4)
     up = lambda p, k: (fr.to_local(p[lv[k]]) - fr.to_local(rest[lv[k]]))[1]  # noqa: E731
     assert fr.to_local(rest[lv["mouth_corner_l"]])[0] > 0
     assert up(P(7), "mouth_corner_l") > 0.1 * a
