@@ -1002,9 +1002,9 @@ _MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\n]*?)[ \t\r]*$", re.M)
 _OBJ_KIND = {b"usemtl": "material", b"g": "group", b"o": "object"}
 
 
-def _obj_table(path: Path, data: bytes, pattern: re.Pattern, width: int, what: str) -> np.ndarray:
+def _obj_table(path: Path, data: bytes, pattern: re.Pattern, width: int, what: str,
+               rows: list[bytes]) -> np.ndarray:
     """The ``vt`` (width 2) or ``vn`` (width 3) rows; a short ``vt`` gets v = 0."""
-    rows = pattern.findall(data)
     if not rows:
         return np.zeros((0, width))
     values = _numbers(b"\n".join(rows), np.float64)
@@ -1063,20 +1063,20 @@ def _obj_corner_fields(frows: list[bytes], n_corners: int) -> tuple[np.ndarray |
     return (vt if vt.any() else None), (vn if vn.any() else None)
 
 
-_DECIMALS = re.compile(rb"^[-+]?\d*\.(\d+)$")
+_FRACTION = re.compile(rb"\.(\d+)")
+_NOT_PLAIN = re.compile(rb"[^-+0-9. \t\r\n]")
 
 
 def _decimals(rows: list[bytes]) -> int | None:
     """The one count of decimals every number in ``rows`` has (``0.177270``: 6), or None."""
-    seen = set()
-    for tok in b" ".join(rows).split():
-        m = _DECIMALS.match(tok)
-        if m is None:
-            return None
-        seen.add(len(m.group(1)))
-        if len(seen) > 1:
-            return None
-    return seen.pop() if seen and max(seen) <= 17 else None
+    blob = b"\n".join(rows)
+    if _NOT_PLAIN.search(blob):          # exponents, nan, inf: no fixed spelling
+        return None
+    fractions = _FRACTION.findall(blob)
+    if len(fractions) != len(blob.split()):
+        return None                      # some number has no decimal point
+    counts = set(map(len, fractions))
+    return counts.pop() if len(counts) == 1 and max(counts) <= 17 else None
 
 
 def _obj_resolve(path: Path, data: bytes, raw: np.ndarray, table_pattern: re.Pattern, n_table: int,
@@ -1152,11 +1152,12 @@ def _obj_surface(path: Path, data: bytes, frows: list[bytes], counts: np.ndarray
             (raw_vn, _VN_LINE, 3, "normal", "normals", "normal_indices")):
         if raw is None:
             continue
-        values = _obj_table(path, data, pattern, width, what)
+        rows = pattern.findall(data)
+        values = _obj_table(path, data, pattern, width, what, rows)
         resolved = _obj_resolve(path, data, raw, pattern, len(values), counts, what)
         if resolved is not None:
             kw[table], kw[idx] = values, resolved
-            kw["uv_decimals" if table == "uvs" else "normal_decimals"] = _decimals(pattern.findall(data))
+            kw["uv_decimals" if table == "uvs" else "normal_decimals"] = _decimals(rows)
     libs = tuple(m.group(1).decode("utf-8", errors="replace") for m in _MTLLIB.finditer(data))
     return Surface(**kw, face_sets=_obj_face_sets(data, len(counts)), material_libraries=libs,
                    material_colors=_mtl_colors(path, libs))
