@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, fit, view, batch, info.
+"""The ``facerig`` command: demo, build, pose, animate, fit, view, batch, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -21,18 +21,32 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def export_pose(rig, path: Path, points: np.ndarray) -> None:
-    """Write one posed mesh to USD, OBJ or PLY (by extension), atomically."""
+def usd_units(rig) -> dict:
+    """``meters_per_unit`` and ``up_axis`` for a rig's USD output: its input's, kept by build."""
+    meta = rig.metadata
+    return {"meters_per_unit": float(meta.get("meters_per_unit") or 0.01), "up_axis": meta.get("up_axis") or "Y"}
+
+
+def export_pose(rig, path: Path, points: np.ndarray, curves=None) -> None:
+    """Write one posed mesh to USD, OBJ or PLY (by extension), atomically.
+
+    ``points`` may also be a list of poses (USD only: one time sample each);
+    ``curves`` the posed curvenet's polylines per pose, for USD (default, for
+    one pose of a face rig: its curvenet as the rig is posed now).
+    """
     from .io import write_mesh
     from .usd import write_animation
+    poses = points if isinstance(points, list) else [points]
     if path.suffix.lower() in (".usda", ".usdc", ".usd"):
+        if curves is None and len(poses) == 1 and hasattr(rig, "curve_polylines"):
+            curves = [rig.curve_polylines()]
         # The input stage's units and up axis, kept by build (older rigs: cm, Y up).
-        meta = rig.metadata
-        write_animation(path, rig.mesh, [points], primvars=dict(rig.parametrization),
-                        meters_per_unit=float(meta.get("meters_per_unit") or 0.01),
-                        up_axis=meta.get("up_axis") or "Y")
+        write_animation(path, rig.mesh, poses, primvars=dict(rig.parametrization), curves=curves,
+                        **usd_units(rig))
+    elif len(poses) == 1:
+        write_mesh(path, rig.mesh, points=poses[0])
     else:
-        write_mesh(path, rig.mesh, points=points)
+        raise FacerigError(f"{path}: {len(poses)} poses need a USD file (.usda, .usdc, .usd), one time sample each")
 
 
 def _demo_face_name(args) -> str:
@@ -215,19 +229,71 @@ def _check_out_extension(path: Path) -> None:
 def cmd_pose(args) -> int:
     from rigs.face import load
     _check_out_extension(Path(args.out))
+    names = args.expression or [None]
+    if len(names) > 1 and Path(args.out).suffix.lower() not in (".usda", ".usdc", ".usd"):
+        raise FacerigError(f"{args.out}: several --expression flags write one USD file (.usda, .usdc, .usd), "
+                           "one time sample per expression")
     check_targets([Path(args.out)], [args.rig, f"{args.rig}.npz"], args.force)
     rig = load(args.rig)
-    if args.expression:
-        if args.expression not in rig.expressions:
-            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
+    overrides = _parse_set(args.set)
+    poses, nets = [], []
+    for name in names:
+        if name is not None and name not in rig.expressions:
+            raise FacerigError(f"unknown expression {name!r}; expressions: "
                                f"{', '.join(rig.expressions)}")
-        values = dict(rig.expressions[args.expression])
+        values = dict(rig.expressions[name]) if name is not None else {}
+        values.update(overrides)
+        poses.append(np.array(rig.pose(**values)))
+        nets.append(rig.curve_polylines())
+    export_pose(rig, Path(args.out), poses, curves=nets)
+    _progress(f"wrote {args.out}" + (f" ({len(poses)} time samples: {', '.join(names)})" if len(poses) > 1 else ""))
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from rigs.face import load
+    from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
+
+    from .animation import ProgressBar, read_arkit_csv, read_keys, write_frames
+    from .io import USD_EXTENSIONS
+    out = Path(args.out)
+    if out.suffix.lower() not in USD_EXTENSIONS:
+        raise FacerigError(f"{out}: animate writes USD; use one of {', '.join(USD_EXTENSIONS)}")
+    check_targets([out], [args.rig, f"{args.rig}.npz", args.arkit or args.keys], args.force)
+    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
+        raise FacerigError(f"--fps must be positive, got {args.fps:g}")
+    # Read the animation before the (slower) rig, so a bad file fails at once.
+    if args.arkit:
+        take = read_arkit_csv(args.arkit, rename=lambda h: n if (n := canonical_name(h)) in ARKIT else None)
+        if take.ignored:
+            _progress(f"ignoring {len(take.ignored)} columns the face rig does not use: {', '.join(take.ignored)}")
+        fps = args.fps or take.rate
+        start = 1 if args.start is None else args.start
+        rig = load(args.rig)
+        ranges = {n: (c.min, c.max) for n, c in rig.controls.items()}
+        frames = [arkit_controls(w, ranges=ranges) for w in take.sample(fps)]
+        lacking = sorted({k for f in frames for k in f} - set(rig.controls))
+        if lacking:
+            _progress(f"ignoring controls this rig lacks: {', '.join(lacking)}")
+            frames = [{k: v for k, v in f.items() if k in rig.controls} for f in frames]
+        source = f"{args.arkit} ({take.duration:.2f} s at {take.rate:g} fps)"
     else:
-        values = {}
-    values.update(_parse_set(args.set))
-    points = np.array(rig.pose(**values))
-    export_pose(rig, Path(args.out), points)
-    _progress(f"wrote {args.out}")
+        keys = read_keys(args.keys)
+        fps = args.fps or keys.fps
+        start = round(keys.first * fps / keys.fps) if args.start is None else args.start
+        rig = load(args.rig)
+        keys.check(rig.controls)
+        frames = keys.sample(fps, ranges={n: (c.min, c.max) for n, c in rig.controls.items()})
+        source = f"{args.keys} (frames {keys.first:g}-{keys.last:g} at {keys.fps:g} fps)"
+    _progress(f"posing {len(frames)} frames at {fps:g} fps from {source}")
+    bar = ProgressBar(len(frames)) if len(frames) >= 48 else None
+    t0 = time.perf_counter()
+    write_frames(out, rig, frames, fps=fps, start_frame=start, progress=bar.update if bar else None,
+                 **usd_units(rig))
+    if bar:
+        bar.close()
+    _progress(f"wrote {out}: frames {start}-{start + len(frames) - 1} at "
+              f"{len(frames) / (time.perf_counter() - t0):.1f} frames/s (posed and written)")
     return 0
 
 
@@ -379,11 +445,23 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(run=cmd_build)
     q = sub.add_parser("pose", help="pose a rig and export the mesh")
     q.add_argument("rig")
-    q.add_argument("--expression")
+    q.add_argument("--expression", action="append",
+                   help="an expression of the rig; give several for one USD with a time sample each")
     q.add_argument("--set", action="append", metavar="NAME=VALUE")
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
     q.add_argument("--force", action="store_true", help="replace a read-only output file")
     q.set_defaults(run=cmd_pose)
+    a = sub.add_parser("animate", help="animate a rig from an ARKit / Live Link Face take or keyed curves into USD")
+    a.add_argument("rig")
+    src = a.add_mutually_exclusive_group(required=True)
+    src.add_argument("--arkit", metavar="TAKE.csv", help="ARKit / Live Link Face blendshape CSV")
+    src.add_argument("--keys", metavar="KEYS.json",
+                     help='keyed controls {"fps": 24, "controls": {name: [[frame, value], ...]}}')
+    a.add_argument("--out", required=True, help=".usda/.usdc/.usd")
+    a.add_argument("--fps", type=float, help="output frame rate (default: the take's or the keys' own)")
+    a.add_argument("--start", type=int, help="time code of the first frame (default 1, or the first key)")
+    a.add_argument("--force", action="store_true", help="replace a read-only output file")
+    a.set_defaults(run=cmd_animate)
     f = sub.add_parser("fit", help="fit a rig's controls to a target mesh of its connectivity")
     f.add_argument("rig")
     f.add_argument("--target", required=True, help="OBJ/PLY/USD mesh with the rig's points (a sculpt, a scan)")

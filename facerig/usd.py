@@ -6,27 +6,37 @@ default prim ``/<name>`` (``Xform``) holding
 
 - ``Mesh`` (``UsdGeomMesh``): ``faceVertexCounts``/``faceVertexIndices``,
   ``points`` and ``extent`` (time-sampled for animation), subdivision
-  ``none``, weight maps as vertex primvars ``primvars:facerig:<map>``;
+  ``none`` (or the input's), weight maps as vertex primvars
+  ``primvars:facerig:<map>``; the mesh's :class:`~facerig.surface.Surface`:
+  ``primvars:st`` (texCoord2f, faceVarying, indexed), ``primvars:normals``
+  (recomputed per frame), ``GeomSubset`` children of families
+  ``materialBind`` (each bound to a Material), ``group`` and ``object``;
+- ``Materials`` (``Scope``): one ``Material`` per material name, a
+  ``UsdPreviewSurface`` with the input's diffuse colour where known;
 - ``Curvenet`` (``UsdGeomBasisCurves``, linear), the dense curve samples.
 
 Stages are built in memory and exported to a temporary file that replaces
-the target only once written (:func:`facerig.io.atomic_path`).
+the target only once written (:func:`facerig.io.atomic_path`);
+:class:`AnimationWriter` instead grows a crate file frame by frame.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, Vt
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, Vt
 
 from .errors import CurvenetError, MeshError
 from .io import USD_EXTENSIONS, atomic_path
 from .mesh import PolyMesh
+from .surface import FaceLabels, Surface
 
-__all__ = ["write_animation", "write_mesh_usd", "read_mesh_usd", "check_compliance"]
+__all__ = ["write_animation", "AnimationWriter", "write_mesh_usd", "read_mesh_usd", "check_compliance"]
 
 _PRIMVAR_NAMESPACE = "facerig"
 
@@ -49,6 +59,13 @@ def _frames_array(mesh: PolyMesh, frames) -> np.ndarray:
     n = mesh.n_points
     if isinstance(frames, np.ndarray) and frames.ndim != 3:
         raise MeshError(f"frames must be a (T, {n}, 3) array or a sequence of ({n}, 3) arrays, got shape {frames.shape}")
+    if isinstance(frames, np.ndarray) and frames.dtype == np.float32 and frames.shape[1:] == (n, 3) and len(frames):
+        # A long take baked as float32 (facerig.animation.bake): checked in place, not copied twice.
+        bad = ~np.isfinite(frames).all(axis=2)
+        if bad.any():
+            t, i = (int(v) for v in np.argwhere(bad)[0])
+            raise MeshError(f"frame {t}, point {i} has a non-finite coordinate {frames[t, i].tolist()}")
+        return frames
     frames = list(frames)
     if not frames:
         raise MeshError("no frames to write")
@@ -118,7 +135,8 @@ def _extent(p: np.ndarray, pad: float = 0.0) -> Vt.Vec3fArray:
 
 
 def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curves,
-                 curve_width, fps, meters_per_unit, start_frame, name, up_axis="Y") -> None:
+                 curve_width, fps, meters_per_unit, start_frame, name, up_axis="Y",
+                 keep_normals: bool = False) -> None:
     """The one USD writer behind :func:`write_mesh_usd` and :func:`write_animation`."""
     path = Path(path)
     _check_usd_path(path)
@@ -153,8 +171,9 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
     geom = UsdGeom.Mesh.Define(stage, f"/{name}/Mesh")
     geom.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(mesh.face_counts.astype(np.int32)))
     geom.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.face_indices.astype(np.int32)))
-    geom.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    geom.CreateSubdivisionSchemeAttr(mesh.surface.subdivision_scheme or UsdGeom.Tokens.none)
     _set_animated(geom.CreatePointsAttr(), geom.CreateExtentAttr(), frames, times, animated)
+    _write_surface(stage, geom, mesh, frames, times, animated, f"/{name}/Materials", keep_normals)
     pv_api = UsdGeom.PrimvarsAPI(geom)
     for map_name, values in maps.items():
         pv = pv_api.CreatePrimvar(f"{_PRIMVAR_NAMESPACE}:{map_name}", Sdf.ValueTypeNames.FloatArray,
@@ -180,6 +199,82 @@ def _write_stage(path, mesh: PolyMesh, frames, *, animated: bool, primvars, curv
             raise MeshError(f"{path}: USD could not write the stage ({_usd_reason(e, tmp, path)})") from None
         if not ok:
             raise MeshError(f"{path}: USD could not write the stage")
+
+
+#: Subset families for each kind of face set (``materialBind`` is what renderers and DCCs bind by).
+_FAMILY = {"material": UsdShade.Tokens.materialBind, "group": "group", "object": "object"}
+_KIND = {v: k for k, v in _FAMILY.items()}
+#: customData key holding a face set's name as the input spelled it (prim names must be identifiers).
+_NAME_KEY = "facerig:name"
+
+
+def _identifier(name: str, taken: set) -> str:
+    ident = Tf.MakeValidIdentifier(name) if name else "unnamed"
+    out, k = ident, 1
+    while out in taken:
+        out, k = f"{ident}_{k}", k + 1
+    taken.add(out)
+    return out
+
+
+def _write_surface(stage, geom: UsdGeom.Mesh, mesh: PolyMesh, frames: np.ndarray, times, animated: bool,
+                   materials_path: str, keep_normals: bool) -> None:
+    """UVs (``primvars:st``), normals, face sets (GeomSubsets) and one Material per material name."""
+    surf = mesh.surface
+    pv_api = UsdGeom.PrimvarsAPI(geom)
+    if surf.has_uvs:
+        st = pv_api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+        st.Set(Vt.Vec2fArray.FromNumpy(surf.uvs.astype(np.float32)))
+        st.SetIndices(Vt.IntArray.FromNumpy(surf.uv_indices.astype(np.int32)))
+    if surf.has_normals:
+        nv = pv_api.CreatePrimvar("normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
+        nv.SetIndices(Vt.IntArray.FromNumpy(surf.normal_indices.astype(np.int32)))
+        if keep_normals:
+            nv.Set(Vt.Vec3fArray.FromNumpy(surf.normals.astype(np.float32)))
+        else:
+            # The input's normals fit its own pose only: each frame gets them recomputed.
+            per_frame = [surf.posed_normals(mesh, fr).astype(np.float32) for fr in frames]
+            if not animated or len(frames) == 1:
+                nv.Set(Vt.Vec3fArray.FromNumpy(per_frame[0]))
+            if animated:
+                for n, tc in zip(per_frame, times):
+                    nv.Set(Vt.Vec3fArray.FromNumpy(n), tc)
+    taken: set = set()
+    material_names: set = set()
+    materials: dict[str, UsdShade.Material] = {}
+    for kind, lab in surf.face_sets.items():
+        family = _FAMILY[kind]
+        faces = lab.as_dict()
+        for label in lab.names:
+            sub = UsdGeom.Subset.Define(stage, geom.GetPath().AppendChild(_identifier(label, taken)))
+            sub.CreateElementTypeAttr(UsdGeom.Tokens.face)
+            sub.CreateFamilyNameAttr(family)
+            sub.CreateIndicesAttr(Vt.IntArray.FromNumpy(faces[label].astype(np.int32)))
+            sub.GetPrim().SetCustomDataByKey(_NAME_KEY, label)
+            if kind == "material":
+                if label not in materials:
+                    materials[label] = _material(stage, materials_path, label, material_names,
+                                                 surf.material_colors.get(label))
+                UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(materials[label])
+        covered = (lab.index >= 0).all()
+        UsdGeom.Subset.SetFamilyType(geom, family, UsdGeom.Tokens.partition if covered
+                                     else UsdGeom.Tokens.nonOverlapping)
+    if materials:
+        UsdShade.MaterialBindingAPI.Apply(geom.GetPrim())
+
+
+def _material(stage, materials_path: str, label: str, taken: set, color=None) -> UsdShade.Material:
+    """A Material with a plain UsdPreviewSurface, so every DCC shows the part in its own slot."""
+    UsdGeom.Scope.Define(stage, materials_path)
+    mat = UsdShade.Material.Define(stage, f"{materials_path}/{_identifier(label, taken)}")
+    mat.GetPrim().SetCustomDataByKey(_NAME_KEY, label)
+    shader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+    if color is not None:
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(tuple(float(c) for c in color))
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return mat
 
 
 def _set_animated(points_attr, extent_attr, frames: np.ndarray, times, animated: bool, pad: float = 0.0) -> None:
@@ -225,13 +320,15 @@ def write_mesh_usd(path: str | os.PathLike, mesh: PolyMesh, points=None,
     -------
     >>> write_mesh_usd("neutral.usdc", mesh, primvars={"u": u})  # doctest: +SKIP
     """
+    keep_normals = points is None
     if points is not None:
         try:
             mesh = mesh.with_points(points)
         except MeshError as e:
             raise MeshError(f"{path}: {e}") from None
     _write_stage(path, mesh, [mesh.points], animated=False, primvars=primvars, curves=None, curve_width=None,
-                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name, up_axis=up_axis)
+                 fps=24.0, meters_per_unit=meters_per_unit, start_frame=1, name=name, up_axis=up_axis,
+                 keep_normals=keep_normals)
 
 
 def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
@@ -283,6 +380,141 @@ def write_animation(path: str | os.PathLike, mesh: PolyMesh, frames, *,
     _write_stage(path, mesh, frames, animated=True, primvars=primvars, curves=curves,
                  curve_width=curve_width, fps=fps, meters_per_unit=meters_per_unit,
                  start_frame=int(start_frame), name=name, up_axis=up_axis)
+
+
+class AnimationWriter:
+    """Write an animation one frame at a time, as :func:`write_animation` would write it whole.
+
+    For ``.usdc`` / ``.usd`` the stage lives in a crate file next to the
+    target and is saved every :attr:`SAVE_EVERY` frames, so memory stays flat
+    however long the take; ``.usda`` (text) keeps the samples in memory until
+    the end. The file replaces ``path`` only when the block ends without an
+    error; an error mid-way leaves nothing behind.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.usda``, ``.usdc`` or ``.usd``.
+    mesh : PolyMesh
+        Connectivity and surface data (UVs, subsets, normals recomputed per frame).
+    primvars, fps, meters_per_unit, start_frame, name, curve_width, up_axis
+        As for :func:`write_animation`.
+
+    Examples
+    --------
+    >>> with AnimationWriter("take.usdc", mesh, fps=60) as w:   # doctest: +SKIP
+    ...     for points, polylines in frames:
+    ...         w.add(points, polylines)
+    """
+
+    #: Frames between saves of a crate file (each save moves the samples out of memory).
+    SAVE_EVERY = 64
+
+    def __init__(self, path: str | os.PathLike, mesh: PolyMesh, *,
+                 primvars: Mapping[str, np.ndarray] | None = None, fps: float = 24.0,
+                 meters_per_unit: float = 0.01, start_frame: int = 1, name: str = "face",
+                 curve_width: float | None = None, up_axis: str = "Y"):
+        self.path = Path(path)
+        _check_usd_path(self.path)
+        self.mesh = mesh
+        self._options = dict(primvars=primvars, fps=fps, meters_per_unit=meters_per_unit,
+                             start_frame=int(start_frame), name=name, curve_width=curve_width, up_axis=up_axis)
+        self.start = int(start_frame)
+        self.count = 0
+        self._commit = None
+        self._stage = None
+
+    def __enter__(self) -> "AnimationWriter":
+        self._commit = atomic_path(self.path)
+        self._tmp = self._commit.__enter__()
+        return self
+
+    def add(self, points, curves: Sequence[np.ndarray] | None = None) -> None:
+        """Append one frame: ``(N, 3)`` points and, if the first frame had them, the curvenet's polylines.
+
+        Raises
+        ------
+        MeshError, CurvenetError
+            For a frame of the wrong shape, non-finite values, or curves that
+            change how many there are or how many points each has; naming the
+            file and the frame.
+        """
+        if self._commit is None:
+            raise MeshError(f"{self.path}: AnimationWriter.add outside its with block")
+        k = self.count
+        if k == 0:
+            self._first(points, curves)
+        else:
+            self._next(k, points, curves)
+        self.count += 1
+        if self._crate and self.count % self.SAVE_EVERY == 0:
+            self._stage.Save()
+
+    def _first(self, points, curves) -> None:
+        o = self._options
+        _write_stage(self._tmp, self.mesh, [points], animated=True, primvars=o["primvars"],
+                     curves=None if curves is None else [curves], curve_width=o["curve_width"], fps=o["fps"],
+                     meters_per_unit=o["meters_per_unit"], start_frame=o["start_frame"], name=o["name"],
+                     up_axis=o["up_axis"])
+        self._stage = _open_stage(self._tmp)
+        self._crate = self.path.suffix.lower() != ".usda"
+        geom = UsdGeom.Mesh(self._stage.GetPrimAtPath(f"/{o['name']}/Mesh"))
+        self._points, self._extent = geom.GetPointsAttr(), geom.GetExtentAttr()
+        nv = UsdGeom.PrimvarsAPI(geom).GetPrimvar("normals")
+        self._normals = nv.GetAttr() if nv and self.mesh.surface.has_normals else None
+        self._curves = None
+        if curves is not None:
+            bc = UsdGeom.BasisCurves(self._stage.GetPrimAtPath(f"/{o['name']}/Curvenet"))
+            self._curves = (bc.GetPointsAttr(), bc.GetExtentAttr(), np.asarray(bc.GetCurveVertexCountsAttr().Get()),
+                            0.5 * float(bc.GetWidthsAttr().Get()[0]))
+
+    def _next(self, k: int, points, curves) -> None:
+        try:
+            frame = _frames_array(self.mesh, [points])[0]
+            if (curves is None) != (self._curves is None):
+                raise CurvenetError(f"frame {k}: curves are given for some frames only")
+            if curves is not None:
+                counts, pts = _curve_arrays([curves], 1)
+                if not np.array_equal(counts, self._curves[2]):
+                    raise CurvenetError(f"frame {k}: curve point counts {counts.tolist()} differ from frame 0's "
+                                        f"{self._curves[2].tolist()}; the curvenet's sampling must be the same "
+                                        "in every frame")
+        except (MeshError, CurvenetError) as e:
+            raise type(e)(f"{self.path}: {str(e).replace('frame 0', f'frame {k}', 1)}") from None
+        tc = Usd.TimeCode(self.start + k)
+        self._points.Set(Vt.Vec3fArray.FromNumpy(frame), tc)
+        self._extent.Set(_extent(frame), tc)
+        if self._normals is not None:
+            n = self.mesh.surface.posed_normals(self.mesh, frame).astype(np.float32)
+            self._normals.Set(Vt.Vec3fArray.FromNumpy(n), tc)
+        if curves is not None:
+            self._curves[0].Set(Vt.Vec3fArray.FromNumpy(pts[0]), tc)
+            self._curves[1].Set(_extent(pts[0], self._curves[3]), tc)
+
+    def __exit__(self, kind, error, trace) -> bool:
+        commit, self._commit = self._commit, None
+        try:
+            if kind is None:
+                if self.count == 0:
+                    raise MeshError(f"{self.path}: no frames to write")
+                if self.count > 1:
+                    # As write_animation writes several frames: time samples only.
+                    for attr in (self._points, self._extent, self._normals,
+                                 *(self._curves[:2] if self._curves else ())):
+                        if attr is not None:
+                            attr.ClearDefault()
+                self._stage.SetEndTimeCode(self.start + self.count - 1)
+                self._stage.Save()
+        except BaseException:
+            self._release()
+            commit.__exit__(*sys.exc_info())
+            raise
+        self._release()
+        return bool(commit.__exit__(kind, error, trace))
+
+    def _release(self) -> None:
+        # The layer must be closed before its file is renamed or removed.
+        self._stage = self._points = self._extent = self._normals = self._curves = None
 
 
 # -- reading --------------------------------------------------------------
@@ -384,9 +616,103 @@ def read_mesh_usd(path: str | os.PathLike, prim: str | None = None) -> PolyMesh:
             raise MeshError(f"{where}: the mesh's transform is singular or not finite")
         P = P @ M[:3, :3] + M[3, :3]  # USD matrices act on row vectors
     try:
-        return PolyMesh(P, np.asarray(counts), np.asarray(indices))
+        mesh = PolyMesh(P, np.asarray(counts), np.asarray(indices))
+        surface = _read_surface(geom, mesh, where)
+        if surface.has_normals and not np.array_equal(M, np.eye(4)):
+            # Normals follow the points into world space by the inverse transpose.
+            n = surface.normals @ np.linalg.inv(M[:3, :3]).T
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            surface = replace(surface, normals=n)
+        return mesh.with_surface(surface)
     except MeshError as e:
         raise MeshError(f"{where}: {e}") from None
+
+
+def _per_corner(mesh: PolyMesh, values, indices, interpolation: str, what: str, where: str):
+    """A primvar's values and per-corner indices, whatever its interpolation; None if constant."""
+    values = np.asarray(values, dtype=np.float64)
+    n_rows = {UsdGeom.Tokens.faceVarying: mesh.face_indices.size, UsdGeom.Tokens.vertex: mesh.n_points,
+              UsdGeom.Tokens.varying: mesh.n_points, UsdGeom.Tokens.uniform: mesh.n_faces}.get(interpolation)
+    if n_rows is None:
+        return None
+    idx = np.arange(len(values)) if indices is None or len(indices) == 0 else np.asarray(indices, np.int64)
+    if len(idx) != n_rows:
+        raise MeshError(f"{where}: {what} has {len(idx)} {interpolation} entries; the mesh needs {n_rows}")
+    if idx.size and (idx.min() < 0 or idx.max() >= len(values)):
+        raise MeshError(f"{where}: {what} indices name values it does not have ({len(values)})")
+    if interpolation in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        idx = idx[mesh.face_indices]
+    elif interpolation == UsdGeom.Tokens.uniform:
+        idx = idx[mesh.corner_face]
+    return values, idx
+
+
+def _read_surface(geom: UsdGeom.Mesh, mesh: PolyMesh, where: str) -> Surface:
+    """st (or another texCoord2f primvar), normals, face subsets and subdivisionScheme of a mesh prim."""
+    kw: dict = {}
+    pv_api = UsdGeom.PrimvarsAPI(geom)
+    st = pv_api.GetPrimvar("st")
+    if not (st and st.HasAuthoredValue()):
+        st = next((p for p in pv_api.GetPrimvarsWithAuthoredValues()
+                   if p.GetTypeName() in (Sdf.ValueTypeNames.TexCoord2fArray, Sdf.ValueTypeNames.Float2Array,
+                                          Sdf.ValueTypeNames.TexCoord2dArray)), None)
+    if st:
+        got = _per_corner(mesh, st.Get(), st.GetIndices(), st.GetInterpolation(), f"primvar {st.GetName()}", where)
+        if got is not None:
+            kw["uvs"], kw["uv_indices"] = got[0][:, :2], got[1]
+    nv = pv_api.GetPrimvar("normals")
+    if nv and nv.HasAuthoredValue():
+        got = _per_corner(mesh, _first_value(nv.GetAttr()), nv.GetIndices(), nv.GetInterpolation(),
+                          "primvars:normals", where)
+    elif geom.GetNormalsAttr().HasAuthoredValue():
+        got = _per_corner(mesh, _first_value(geom.GetNormalsAttr()), None, geom.GetNormalsInterpolation(),
+                          "normals", where)
+    else:
+        got = None
+    if got is not None:
+        kw["normals"], kw["normal_indices"] = got
+    sets = {}
+    colors = {}
+    for sub in UsdGeom.Subset.GetAllGeomSubsets(geom):
+        kind = _KIND.get(sub.GetFamilyNameAttr().Get())
+        if kind is None or sub.GetElementTypeAttr().Get() != UsdGeom.Tokens.face:
+            continue
+        faces = np.asarray(sub.GetIndicesAttr().Get() or [], dtype=np.int64)
+        if faces.size and (faces.min() < 0 or faces.max() >= mesh.n_faces):
+            raise MeshError(f"{where}: subset {sub.GetPath().name} names face "
+                            f"{int(faces[(faces < 0) | (faces >= mesh.n_faces)][0])}; the mesh has {mesh.n_faces}")
+        label = sub.GetPrim().GetCustomDataByKey(_NAME_KEY)
+        if not isinstance(label, str):
+            bound = UsdShade.MaterialBindingAPI(sub.GetPrim()).GetDirectBinding().GetMaterialPath()
+            label = bound.name if kind == "material" and not bound.isEmpty else sub.GetPath().name
+        if kind == "material":
+            color = _diffuse_color(sub)
+            if color is not None:
+                colors[label] = color
+        names, index = sets.setdefault(kind, ([], np.full(mesh.n_faces, -1, dtype=np.int64)))
+        if label not in names:
+            names.append(label)
+        index[faces] = names.index(label)
+    kw["face_sets"] = {k: FaceLabels(tuple(n), i) for k, (n, i) in sets.items()}
+    return Surface(**kw, subdivision_scheme=str(geom.GetSubdivisionSchemeAttr().Get()), material_colors=colors)
+
+
+def _diffuse_color(subset: UsdGeom.Subset):
+    """The authored ``diffuseColor`` of the UsdPreviewSurface a subset's material uses, if any."""
+    mat = UsdShade.MaterialBindingAPI(subset.GetPrim()).GetDirectBinding().GetMaterial()
+    if not mat:
+        return None
+    shader = mat.ComputeSurfaceSource()[0]
+    if not shader:
+        return None
+    inp = shader.GetInput("diffuseColor")
+    value = inp.Get() if inp and inp.GetAttr().HasAuthoredValue() else None
+    return None if value is None else tuple(float(c) for c in value)
+
+
+def _first_value(attr):
+    value = attr.Get(Usd.TimeCode.Default())
+    return attr.Get(Usd.TimeCode.EarliestTime()) if value is None else value
 
 
 def stage_info(path: str | os.PathLike) -> dict:

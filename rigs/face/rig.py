@@ -36,6 +36,7 @@ from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
 from facerig.remap import RemapNode, RemapSpline
 from facerig.rig import Control, Rig
+from facerig.surface import Surface
 
 from .template import MAPS, MouthFrame
 
@@ -672,6 +673,9 @@ class FaceRig(Rig):
         arrays["mesh_face_indices"] = np.asarray(self.mesh.face_indices)
         data["face_rig"] = {"curvenet": self.curvenet.to_json(), "frame": self.frame.to_json(),
                             "kappa": self.binding.kappa, "density": self.binding.density}
+        if not self.mesh.surface.is_empty:
+            # UVs, materials and groups, so exports of poses carry them.
+            data["face_rig"]["surface"] = self.mesh.surface.to_json(arrays, prefix="mesh_surface_")
         return data
 
     @classmethod
@@ -689,7 +693,8 @@ class FaceRig(Rig):
             if not is_real_number(fr[k]) or not abs(fr[k]) < 1e300:
                 raise FormatError(f"field 'face_rig.{k}' must be a finite number, got {fr[k]!r}")
         try:
-            mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
+            mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"],
+                            surface=Surface.from_json(fr.get("surface"), arrays))
         except KeyError as e:
             raise FormatError(f"face rig file lacks the array {e}") from None
         except MeshError as e:
