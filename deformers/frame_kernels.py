@@ -308,12 +308,13 @@ def net_frames(d, bv, nxt, left, right, rest_bl, rest_bw, affine,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame):
+def frame_gradients(t, length, n, cross, framed, iso, iso_rot, rest_t, rest_l, rest_frame):
     """``F − I`` per frame as (M, 9) rows, column ``3b + a`` holding entry ``(a, b)``.
 
     Framed samples: ``F = [s t, side, up] · [t̆, n̆ × t̆, n̆]ᵀ`` with ``s = l / l̆``,
     ``side`` the cross image in the posed frame and ``up = √|s w| n``.
-    Samples of isolated curves: ``s`` times the smallest rotation ``t̆ → t``.
+    Samples of isolated curves: ``s`` times the best-fit rotation ``R`` of
+    their curve, then the smallest turn ``R t̆ → t``.
 
     Parameters
     ----------
@@ -321,6 +322,8 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
         As returned by :func:`net_frames`.
     framed, iso : int arrays
         Samples on curves with and without an intersection.
+    iso_rot : (I, 3, 3) array
+        The best-fit rotation of each isolated sample's curve.
     rest_t : (3, M) array
         Rest tangents.
     rest_l : (M,) array
@@ -337,8 +340,8 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
     An isolated sample stretched to twice its length, unturned:
 
     >>> t = np.array([[1.0], [0.0], [0.0]])
-    >>> G = frame_gradients(t, np.array([2.0]), np.zeros((3, 0)), np.zeros((3, 0)),
-    ...                     np.zeros(0, np.int64), np.array([0]), t, np.array([1.0]), np.zeros((3, 3, 0)))
+    >>> G = frame_gradients(t, np.array([2.0]), np.zeros((3, 0)), np.zeros((3, 0)), np.zeros(0, np.int64),
+    ...                     np.array([0]), np.eye(3)[None], t, np.array([1.0]), np.zeros((3, 3, 0)))
     >>> G.reshape(3, 3).tolist()
     [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
@@ -362,12 +365,16 @@ def frame_gradients(t, length, n, cross, framed, iso, rest_t, rest_l, rest_frame
             for b in range(3):
                 G[i, 3 * b + a] = (col[0, a] * rest_frame[0, b, f] + col[1, a] * rest_frame[1, b, f]
                                    + col[2, a] * rest_frame[2, b, f]) - (1.0 if a == b else 0.0)
-    for i in iso:
+    for q in range(len(iso)):
+        i = iso[q]
         s = length[i] / rest_l[i]
-        # Column b of the smallest rotation t̆ → t is the turned basis vector e_b.
+        R = iso_rot[q]
+        u0 = R[0, 0] * rest_t[0, i] + R[0, 1] * rest_t[1, i] + R[0, 2] * rest_t[2, i]
+        u1 = R[1, 0] * rest_t[0, i] + R[1, 1] * rest_t[1, i] + R[1, 2] * rest_t[2, i]
+        u2 = R[2, 0] * rest_t[0, i] + R[2, 1] * rest_t[1, i] + R[2, 2] * rest_t[2, i]
+        # Column b of turn(R t̆ → t) R is R's column b turned.
         for b in range(3):
-            r = _turn(rest_t[0, i], rest_t[1, i], rest_t[2, i], t[0, i], t[1, i], t[2, i],
-                      1.0 if b == 0 else 0.0, 1.0 if b == 1 else 0.0, 1.0 if b == 2 else 0.0)
+            r = _turn(u0, u1, u2, t[0, i], t[1, i], t[2, i], R[0, b], R[1, b], R[2, b])
             for a in range(3):
                 G[i, 3 * b + a] = s * r[a] - (1.0 if a == b else 0.0)
     return G

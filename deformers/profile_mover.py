@@ -18,8 +18,13 @@ a width ``w``:
   ``θ = atan2((Ωn₁)·(n_k × t_k), (Ωn₁)·n_k)``, is spread by rest arc length;
   the width is interpolated linearly; a span with one intersection is
   transported from it without correction;
-- a curve with no intersection uses the smallest rotation ``t̆ → t`` times
-  ``l / l̆`` (no roll about the curve can be read off a lone curve).
+- a curve with no intersection (or a chain of them joined end to end) gets
+  the best-fit rotation ``R`` (Kabsch) of its samples from rest to pose, then
+  the smallest turn ``R t̆ → t`` of each tangent, times ``l / l̆``. The fit
+  mixes in a little of the whole net's (``ISO_NET_WEIGHT``), which fixes the
+  roll about a straight curve. The smallest turn ``t̆ → t`` alone is not
+  equivariant: under a rotation Q of the whole net it gives Q only when Q's
+  axis is perpendicular to ``t̆``, so a turned face rig deformed its head.
 
 With ``B = [t, n×t, n]`` and ``S = diag(l, w, √(lw))`` each sample's
 deformation gradient is ``F = (B S)(B̆ S̆)⁻¹`` — ``cross="width"``, the paper.
@@ -102,6 +107,10 @@ CROSS_MODES = ("affine", "width")
 FLAT_CORNER = np.deg2rad(170.0)
 #: ... and one narrower than this as degenerate (curves leaving together).
 SHARP_CORNER = np.deg2rad(10.0)
+#: How much of the whole net's best-fit rotation an isolated curve's fit
+#: mixes in (relative to the curve's own spread): enough to fix the roll
+#: about a straight curve, too little to bend a curved one's.
+ISO_NET_WEIGHT = 1e-2
 
 
 # ---------------------------------------------------------------------------
@@ -258,6 +267,7 @@ class _NetFrames:
                 frac.append(f)
                 span_count += 1
         self.iso = np.concatenate(iso) if iso else np.zeros(0, dtype=np.int64)
+        self._set_iso_fit(net, raster)
         order = np.concatenate(pos_order) if pos_order else np.zeros(0, dtype=np.int64)
         span = np.concatenate(pos_span) if pos_span else np.zeros(0, dtype=np.int64)
         self.order = order
@@ -305,6 +315,78 @@ class _NetFrames:
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
             raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
+
+    def _set_iso_fit(self, net: Curvenet, raster: Raster) -> None:
+        """Linear maps from control points to the cross-covariances a best-fit
+        rotation of each group of isolated curves needs (see :meth:`iso_rotations`).
+
+        A group is a set of isolated curves joined end to end. Its matrix is
+        ``H = Σ ȳ_i x_iᵀ`` over its samples (``ȳ`` rest, centred; the posed
+        centroid drops out because ``Σ ȳ_i = 0``), so ``H = Wᵀ C`` with
+        ``W = Sᵀ Ȳ`` fixed at bind time. A straight curve fixes no roll about
+        itself: ``ISO_NET_WEIGHT`` of the whole net's matrix (scaled to the
+        group's size) is added, so the roll follows the net's.
+        """
+        iso_curves = sorted({int(k) for k in raster.curve[self.iso]})
+        parent = {k: k for k in iso_curves}
+
+        def root(k):
+            while parent[k] != k:
+                k = parent[k]
+            return k
+        owner: dict[int, int] = {}
+        for k in iso_curves:
+            for p in net.curves[k].points:
+                if p in owner:
+                    parent[root(k)] = root(owner[p])
+                owner.setdefault(p, k)
+        groups = sorted({root(k) for k in iso_curves})
+        gid = {g: i for i, g in enumerate(groups)}
+        self.iso_group = np.array([gid[root(int(k))] for k in raster.curve[self.iso]], dtype=np.int64)
+        G, P = len(groups), net.n_points
+        self.iso_fit = sp.csr_matrix((3 * G, P))
+        self.iso_fitted = np.zeros(G, dtype=bool)
+        if not G:
+            return
+        X = net.rest_positions
+
+        def moment(rows):
+            y = raster.samples[rows] - raster.samples[rows].mean(axis=0)
+            W = raster.S[rows].T @ y                                  # (P, 3)
+            return W, float((y * y).sum())
+        W_net, tr_net = moment(np.arange(raster.n_samples))
+        blocks = []
+        for g in range(G):
+            W, tr = moment(self.iso[self.iso_group == g])
+            W = W + ISO_NET_WEIGHT * (tr / tr_net) * W_net
+            # All samples on one line (the whole net straight): no rotation
+            # can be read off; the group keeps the smallest turn of each tangent.
+            sv = np.linalg.svd(W.T @ X, compute_uv=False)
+            self.iso_fitted[g] = sv[1] > 1e-9 * sv[0]
+            blocks.append(sp.csr_matrix(W.T))
+        self.iso_fit = sp.vstack(blocks).tocsr()
+
+    def iso_rotations(self, C: np.ndarray) -> np.ndarray:
+        """Best-fit rotation (Kabsch) from rest to ``C`` of each isolated sample's group.
+
+        Returns
+        -------
+        (I, 3, 3) array
+            One rotation per isolated sample (the identity where nothing can
+            be fitted). Under a rotation Q of the whole net each becomes Q R:
+            the smallest turn ``t̆ → t`` alone does not (it is ``Q`` only about
+            axes perpendicular to ``t̆``).
+        """
+        n = len(self.iso)
+        if not n:
+            return np.zeros((0, 3, 3))
+        H = (self.iso_fit @ C).reshape(-1, 3, 3)                       # rows: rest, columns: posed
+        U, _, Vt = np.linalg.svd(H)
+        V = Vt.transpose(0, 2, 1)
+        d = np.sign(np.linalg.det(V @ U.transpose(0, 2, 1)))
+        R = (V * np.stack([np.ones_like(d), np.ones_like(d), d], -1)[:, None, :]) @ U.transpose(0, 2, 1)
+        R[~self.iso_fitted] = np.eye(3)
+        return np.ascontiguousarray(R[self.iso_group])
 
     @staticmethod
     def _branch_rows(net, kinds, splines, raster, curve_arc):
@@ -602,8 +684,8 @@ class ProfileMover:
         (exactly 0-ish at rest: same operations, same bits)."""
         fr = self._frames
         t, length, n, cross = fr.evaluate(C)
-        Gt = frame_gradients(t, length, n, cross, fr.framed, fr.iso, self._rest_t, self._rest_l,
-                             self._rest_frame)
+        Gt = frame_gradients(t, length, n, cross, fr.framed, fr.iso, fr.iso_rotations(C), self._rest_t,
+                             self._rest_l, self._rest_frame)
         if not np.isfinite(Gt).all():
             bad = np.flatnonzero(~np.isfinite(Gt).all(axis=1))[0]
             c = self.curvenet.curves[int(fr.curve[bad])].name
