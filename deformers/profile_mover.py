@@ -86,6 +86,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
@@ -95,6 +96,7 @@ from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
 
 from .frame_kernels import branch_frames, frame_gradients, net_frames
+from .mover_far_field import FIT_ITERATIONS, blend_far_field, reach_weights, similarity_fit
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
@@ -107,6 +109,10 @@ CROSS_MODES = ("affine", "width")
 FLAT_CORNER = np.deg2rad(170.0)
 #: ... and one narrower than this as degenerate (curves leaving together).
 SHARP_CORNER = np.deg2rad(10.0)
+#: Default far-field reach, in net radii (the RMS distance of the net's
+#: samples from their centroid): the Profile Mover's own result within the
+#: first, the far field beyond the second (see ``ProfileMover``).
+REACH = (0.3, 0.7)
 #: How much of the whole net's best-fit rotation an isolated curve's fit
 #: mixes in (relative to the curve's own spread): enough to fix the roll
 #: about a straight curve, too little to bend a curved one's.
@@ -543,6 +549,17 @@ class ProfileMover:
         are smooth along a curve, so they are evaluated on a rasterization
         this dense and interpolated linearly by arc length to the binding's
         samples; at ``frame_density >= density`` every sample gets its own.
+    reach : (float, float) or None
+        The far field, ``(inner, outer)`` in net radii (the RMS distance of
+        the net's samples from their centroid; default ``REACH``). Beyond its
+        net the single-sided mover integrates the outer curves' gradients into
+        drift; within ``inner`` of the nearest curve sample the result is the
+        mover's, beyond ``outer`` it is the far field — the net's robust
+        best-fit similarity T (:meth:`similarity`) plus the harmonic
+        interpolation of the net's displacement from T — with a smoothstep
+        between, where the position targets' ``F`` also fades into T's. The
+        far field is exact for a similarity of the whole net and bounded for
+        a local pose. ``None``: no far field (the mover everywhere).
 
     Attributes
     ----------
@@ -564,11 +581,19 @@ class ProfileMover:
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
                  density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
-                 frame_density: float = 1.0):
+                 frame_density: float = 1.0, reach: tuple[float, float] | None = REACH):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if not (np.isfinite(frame_density) and frame_density > 0):
             raise CurvenetError(f"frame_density must be a positive number, got {frame_density!r}")
+        if reach is not None:
+            try:
+                r = tuple(float(v) for v in reach)
+            except (TypeError, ValueError):
+                r = ()
+            if len(r) != 2 or not (np.isfinite(r).all() and 0.0 <= r[0] < r[1]):
+                raise CurvenetError(f"reach must be None or two numbers 0 <= inner < outer, got {reach!r}")
+            reach = r
         if binding is None:
             binding = Binding(mesh, curvenet, kappa=kappa, density=density)
         else:
@@ -586,6 +611,7 @@ class ProfileMover:
         self.density = binding.density
         self.cross = cross
         self.frame_density = float(frame_density)
+        self.reach = reach
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
@@ -605,6 +631,50 @@ class ProfileMover:
         self._frame_ops = self._sample_operators(self._interp)
         self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
+        if reach is not None:
+            self._set_far_field(coarse)
+
+    def _set_far_field(self, coarse: Raster) -> None:
+        """Bind-time data of the far field: the blend weights and the fit's operators.
+
+        Distances are to the nearest binding sample, in net radii (the RMS
+        distance of the samples from their centroid), so the reach scales with
+        the net. ``_beta`` (per point) blends the result into the far field,
+        ``_alpha`` (per face) fades the position targets' ``F`` into the
+        fit's gradient; held points keep weight 1 (they stay at rest).
+        """
+        b = self.binding
+        samples = b.raster.samples
+        radius = float(np.sqrt(((samples - samples.mean(axis=0)) ** 2).sum(axis=1).mean()))
+        if not radius > 0:
+            raise CurvenetError("the curvenet's samples all lie at one place: no reach can be measured")
+        dist = cKDTree(samples).query(self.rest_points)[0] / radius
+        beta = reach_weights(dist, *self.reach)
+        beta[b.held] = 1.0
+        self._beta = beta
+        self._alpha = self._face_mean @ beta
+        # The fit weighs each sample by its share of the far field: the
+        # harmonic interpolation's weight of that sample, summed over the
+        # far field's area (one adjoint solve, A z = area · (1 − β), w = κ B z).
+        # The far field thus follows the part of the net that borders it, not
+        # the mouth a pose moves.
+        mesh = self.mesh
+        area = np.zeros(mesh.n_points)
+        np.add.at(area, mesh.face_indices,
+                  np.repeat(np.linalg.norm(mesh.face_vector_areas(), axis=1) / mesh.face_counts,
+                            mesh.face_counts))
+        z = b.factor.solve(np.where(b.held, 0.0, area * (1.0 - beta)))
+        # Fitted on the frame samples (a fifth of the binding's by default),
+        # each taking the shares of the binding samples interpolated from it.
+        w = self._interp.T @ np.clip(b.kappa * (b.B @ z), 0.0, None)
+        self._fit_weights = np.ascontiguousarray(w if w.sum() > 0 else np.ones(len(w)))
+        self._fit_S = coarse.S
+        self._fit_rest = np.ascontiguousarray(coarse.samples)
+        # A net whose samples lie on one line has no rotation to fit.
+        sv = np.linalg.svd(self._fit_rest - self._fit_rest.mean(axis=0), compute_uv=False)
+        self._fit_ok = bool(sv[1] > 1e-9 * sv[0])
+        self._kBtS = (self._kBt @ b.S).tocsr()
+        self._kBt_one = np.asarray(self._kBt.sum(axis=1)).ravel()
 
     def _face_operators(self, blocks) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """Face averaging (F' × N) and the right-hand side map (N × 3F') ``Σ_f L_f X̆_f F_fᵀ``.
@@ -758,13 +828,54 @@ class ProfileMover:
         """
         b = self.binding
         to_rhs, to_samples = ops
+        if self.reach is None:
+            g = b.factor.solve(to_rhs @ Gt)
+            rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
+            rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
+            rhs -= self._kBt_rest
+            x = b.factor.solve(rhs)
+            x += self.rest_points
+            return x
+        A, c_rest, c_posed = self.similarity(C)
         g = b.factor.solve(to_rhs @ Gt)
-        rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
+        # Position targets fade from the frames' F to the fit's A away from the net.
+        gf = self._face_mean @ g
+        gf *= self._alpha[:, None]
+        gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        rhs = self._face_rhs @ gf.reshape(-1, 3)
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
         rhs -= self._kBt_rest
-        x = b.factor.solve(rhs)
-        x += self.rest_points
-        return x
+        # The same solve interpolates the net's displacement from the fit
+        # T(y) = A (y − c̆) + c: κBᵀ(S C − T(S C̆)).
+        far = self._kBtS @ C
+        far -= self._kBt_rest @ A.T
+        far += np.outer(self._kBt_one, c_rest @ A.T - c_posed)
+        sol = b.factor.solve(np.hstack([rhs, far]))
+        # The result blends into the far field T(X̆) + h (held points: β = 1).
+        return blend_far_field(sol, self.rest_points, A, c_posed - A @ c_rest, self._beta)
+
+    def similarity(self, control_points: np.ndarray):
+        """The net's robust best-fit similarity from rest to ``control_points``.
+
+        Fitted to the frame samples (:func:`deformers.mover_far_field.similarity_fit`),
+        each weighted by its share of the far field; the far field follows it.
+        A net on one line gives the identity.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array
+
+        Returns
+        -------
+        A : (3, 3) array
+            Scale times rotation.
+        c_rest, c_posed : (3,) arrays
+            Centroids: the fit maps ``y`` to ``A (y − c_rest) + c_posed``.
+        """
+        C = self._check(control_points)
+        if self.reach is None or not self._fit_ok:
+            return np.eye(3), np.zeros(3), np.zeros(3)
+        return similarity_fit(self._fit_rest, self._fit_S @ C, self._fit_weights, FIT_ITERATIONS)
 
 
 def _arc_interpolation(net: Curvenet, fine: Raster, coarse: Raster) -> sp.csr_matrix:
@@ -835,7 +946,7 @@ class ProfileMoverNode(Node):
         """The curvenet (its own JSON format), kappa, density, cross mode and frame density."""
         m = self.mover
         return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross,
-                "frame_density": m.frame_density}
+                "frame_density": m.frame_density, "reach": None if m.reach is None else list(m.reach)}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -850,11 +961,14 @@ class ProfileMoverNode(Node):
             cross = str(data.get("cross", "affine"))
             # Files from before frame_density framed every sample.
             frame_density = float(data.get("frame_density", density))
+            # Files from before the far field had none.
+            reach = data.get("reach")
+            reach = None if reach is None else tuple(float(v) for v in reach)
             shared = context.get("binding") if isinstance(context, Mapping) else None
             if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
                     and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
                 return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross,
-                                        frame_density=frame_density))
+                                        frame_density=frame_density, reach=reach))
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
-                                    frame_density=frame_density))
+                                    frame_density=frame_density, reach=reach))
