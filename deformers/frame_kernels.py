@@ -378,3 +378,196 @@ def frame_gradients(t, length, n, cross, framed, iso, iso_rot, rest_t, rest_l, r
             for a in range(3):
                 G[i, 3 * b + a] = s * r[a] - (1.0 if a == b else 0.0)
     return G
+
+
+# ---------------------------------------------------------------------------
+# rotation and stretch, interpolated apart
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _det9(m):
+    return (m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+            + m[2] * (m[3] * m[7] - m[4] * m[6]))
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _mul9(a, b):
+    """Product of two row-major 3×3 matrices held as 9-tuples."""
+    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _tmul9(a, b):
+    """aᵀ b for row-major 9-tuples."""
+    return _mul9((a[0], a[3], a[6], a[1], a[4], a[7], a[2], a[5], a[8]), b)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _polar(m):
+    """Rotation of a 3×3 ``m`` (row-major 9-tuple) with positive determinant,
+    by the scaled Newton iteration ``X ← (γX + (γX)⁻ᵀ) / 2`` (Higham 1986)."""
+    x = m
+    for _ in range(40):
+        d = _det9(x)
+        g = abs(d) ** (-1.0 / 3.0)
+        h = 0.5 / (g * d)
+        # (γX)⁻ᵀ = cof(X) / (γ det X)
+        cof = (x[4] * x[8] - x[5] * x[7], x[5] * x[6] - x[3] * x[8], x[3] * x[7] - x[4] * x[6],
+               x[2] * x[7] - x[1] * x[8], x[0] * x[8] - x[2] * x[6], x[1] * x[6] - x[0] * x[7],
+               x[1] * x[5] - x[2] * x[4], x[2] * x[3] - x[0] * x[5], x[0] * x[4] - x[1] * x[3])
+        y = (0.5 * g * x[0] + h * cof[0], 0.5 * g * x[1] + h * cof[1], 0.5 * g * x[2] + h * cof[2],
+             0.5 * g * x[3] + h * cof[3], 0.5 * g * x[4] + h * cof[4], 0.5 * g * x[5] + h * cof[5],
+             0.5 * g * x[6] + h * cof[6], 0.5 * g * x[7] + h * cof[7], 0.5 * g * x[8] + h * cof[8])
+        diff = 0.0
+        for k in range(9):
+            diff = max(diff, abs(y[k] - x[k]))
+        x = y
+        if diff < 1e-15:
+            break
+    return x
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _log_rotation(R):
+    """The rotation vector ω (|ω| ≤ π) of a rotation R (row-major 9-tuple)."""
+    v0 = 0.5 * (R[7] - R[5])
+    v1 = 0.5 * (R[2] - R[6])
+    v2 = 0.5 * (R[3] - R[1])
+    s = sqrt(v0 * v0 + v1 * v1 + v2 * v2)           # sin θ
+    c = 0.5 * (R[0] + R[4] + R[8] - 1.0)             # cos θ
+    th = atan2(s, c)
+    if c > -0.9:
+        k = 1.0 + th * th / 6.0 if s < 1e-8 else th / s
+        return v0 * k, v1 * k, v2 * k
+    # Near a half turn sin θ is small: the axis comes from R's symmetric part,
+    # R + Rᵀ = 2 cos θ I + 2 (1 − cos θ) a aᵀ, its sign from the skew part.
+    j = 0
+    if R[4] > R[0]:
+        j = 1
+    if R[8] > R[4 * j]:
+        j = 2
+    a0 = 0.5 * (R[j] + R[3 * j]) - (c if j == 0 else 0.0)
+    a1 = 0.5 * (R[3 + j] + R[3 * j + 1]) - (c if j == 1 else 0.0)
+    a2 = 0.5 * (R[6 + j] + R[3 * j + 2]) - (c if j == 2 else 0.0)
+    n = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0, a1, a2 = a0 / n, a1 / n, a2 / n
+    if a0 * v0 + a1 * v1 + a2 * v2 < 0:
+        a0, a1, a2 = -a0, -a1, -a2
+    return th * a0, th * a1, th * a2
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _exp_rotation(w0, w1, w2):
+    """exp([ω]×) as a row-major 9-tuple, by Rodrigues' formula (series below 1e-6 rad)."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = sqrt(th2)
+    if th < 1e-6:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        a, b = sin(th) / th, (1.0 - cos(th)) / th2
+    return (1.0 - b * (w1 * w1 + w2 * w2), b * w0 * w1 - a * w2, b * w0 * w2 + a * w1,
+            b * w0 * w1 + a * w2, 1.0 - b * (w0 * w0 + w2 * w2), b * w1 * w2 - a * w0,
+            b * w0 * w2 - a * w1, b * w1 * w2 + a * w0, 1.0 - b * (w0 * w0 + w1 * w1))
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _scaled_rotation(A):
+    """A = a R_A: the scale a and R_A as a row-major 9-tuple."""
+    a = np.linalg.det(A) ** (1.0 / 3.0)
+    return a, (A[0, 0] / a, A[0, 1] / a, A[0, 2] / a, A[1, 0] / a, A[1, 1] / a, A[1, 2] / a,
+               A[2, 0] / a, A[2, 1] / a, A[2, 2] / a)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def rotation_stretch(G, A):
+    """Each ``F = I + G`` split into a rotation and a stretch, relative to ``A``.
+
+    ``F = R S`` (polar decomposition), ``A = a R_A`` (a uniform scale times a
+    rotation: the net's best-fit similarity); each row becomes the rotation
+    vector of ``R_Aᵀ R`` and the six entries of ``S − a I`` (xx, xy, xz, yy,
+    yz, zz). Relative to ``A`` both are unchanged by a similarity of the
+    whole net, and both are zero where ``F = A``. An ``F`` with a
+    non-positive determinant (an inverted frame) has no rotation to take:
+    it keeps ``R = R_A`` and the symmetric part of ``R_Aᵀ F``.
+
+    Parameters
+    ----------
+    G : (K, 9) array
+        ``F − I``, column ``3b + a`` holding entry ``(a, b)``.
+    A : (3, 3) array
+
+    Returns
+    -------
+    (K, 9) array
+
+    Examples
+    --------
+    A quarter turn about z, relative to the identity:
+
+    >>> G = (np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]) - np.eye(3)).T.reshape(1, 9)
+    >>> rotation_stretch(G, np.eye(3)).round(12)[0, :3].tolist()
+    [0.0, 0.0, 1.570796326795]
+    """
+    a, RA = _scaled_rotation(A)
+    K = G.shape[0]
+    out = np.empty((K, 9))
+    for k in range(K):
+        g = G[k]
+        # Row-major F from the column-major rows.
+        F = (g[0] + 1.0, g[3], g[6], g[1], g[4] + 1.0, g[7], g[2], g[5], g[8] + 1.0)
+        if _det9(F) > 0:
+            R = _polar(F)
+            S = _tmul9(R, F)
+            w0, w1, w2 = _log_rotation(_tmul9(RA, R))
+        else:
+            S = _tmul9(RA, F)
+            w0 = w1 = w2 = 0.0
+        out[k, 0], out[k, 1], out[k, 2] = w0, w1, w2
+        out[k, 3], out[k, 4], out[k, 5] = S[0] - a, 0.5 * (S[1] + S[3]), 0.5 * (S[2] + S[6])
+        out[k, 6], out[k, 7], out[k, 8] = S[4] - a, 0.5 * (S[5] + S[7]), S[8] - a
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def compose_rotation_stretch(H, alpha, A):
+    """``F − I`` per row from interpolated rotation vectors and stretches
+    (rows as from :func:`rotation_stretch`), each faded by ``alpha`` towards ``A``:
+    ``F = R_A exp(α ω) (a I + α (S − a I))``.
+
+    Parameters
+    ----------
+    H : (F, 9) array
+    alpha : (F,) array
+    A : (3, 3) array
+
+    Returns
+    -------
+    (F, 9) array
+        ``F − I``, column ``3b + a`` holding entry ``(a, b)``.
+
+    Examples
+    --------
+    >>> H = np.array([[0.0, 0.0, np.pi / 2, 0, 0, 0, 0, 0, 0]])
+    >>> G = compose_rotation_stretch(H, np.ones(1), np.eye(3))
+    >>> (G.reshape(3, 3).T + np.eye(3)).round(12).tolist()
+    [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+    a, RA = _scaled_rotation(A)
+    n = H.shape[0]
+    out = np.empty((n, 9))
+    for f in range(n):
+        t = alpha[f]
+        h = H[f]
+        E = _exp_rotation(t * h[0], t * h[1], t * h[2])
+        s01, s02, s12 = t * h[4], t * h[5], t * h[7]
+        S = (a + t * h[3], s01, s02, s01, a + t * h[6], s12, s02, s12, a + t * h[8])
+        F = _mul9(RA, _mul9(E, S))
+        for r in range(3):
+            for c in range(3):
+                out[f, 3 * c + r] = F[3 * r + c] - (1.0 if r == c else 0.0)
+    return out

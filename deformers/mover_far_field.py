@@ -110,6 +110,41 @@ def _fit_kernel(Y, X, w0, iterations):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def far_field_rhs(rhs, kBtSC, kBt_rest, kBt_one, A, shift):
+    """The position solve's (N, 6) right-hand side ``[rhs | κBᵀ(S C − T(S C̆))]``.
+
+    ``T(y) = A y + shift``; ``κBᵀ S C``, ``κBᵀ S C̆`` and ``κBᵀ 1`` come in
+    precomputed, so one compiled pass builds both halves.
+
+    Parameters
+    ----------
+    rhs, kBtSC, kBt_rest : (N, 3) arrays
+    kBt_one : (N,) array
+    A : (3, 3) array
+    shift : (3,) array
+
+    Returns
+    -------
+    (N, 6) array
+
+    Examples
+    --------
+    >>> one = np.ones((1, 3))
+    >>> far_field_rhs(0 * one, 2 * one, one, np.ones(1), np.eye(3), np.zeros(3)).tolist()
+    [[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]]
+    """
+    n = rhs.shape[0]
+    out = np.empty((n, 6))
+    for i in range(n):
+        r0, r1, r2 = kBt_rest[i, 0], kBt_rest[i, 1], kBt_rest[i, 2]
+        k = kBt_one[i]
+        for a in range(3):
+            out[i, a] = rhs[i, a]
+            out[i, 3 + a] = kBtSC[i, a] - (A[a, 0] * r0 + A[a, 1] * r1 + A[a, 2] * r2 + k * shift[a])
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
 def blend_far_field(sol, rest, A, shift, beta):
     """Mesh points ``X̆ + u + (1 − β)(T(X̆) + h − X̆ − u)`` from one (N, 6) solve ``[u | h]``.
 

@@ -47,11 +47,20 @@ the mean of their normals and cross images, so the result does not depend
 on the direction a curve runs (mirror-symmetric input gives mirror-symmetric
 output). Then, with the binding's one factorization of ``L + κBᵀB``:
 
-1. ``F − I`` (9 numbers a sample) is interpolated over the mesh;
-2. averaged per face to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
+1. ``F`` (9 numbers a sample) is interpolated over the mesh: by default as
+   the rotation vector of its polar rotation (relative to the net's robust
+   best-fit similarity) and its symmetric stretch (``rotations="log"``), or
+   as ``F − I`` (``"matrix"``);
+2. averaged per face and recomposed to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
 3. positions minimise ``Σ_f (x_f − y_f)ᵀ L_f (x_f − y_f) + κ‖Bx − p‖²`` with
    ``p_i = q_i − F_i(q̆_i − p̆_i)``, the sample's rest offset from its
    closest surface point carried along.
+
+Beyond a reach of the net (``reach``, in net radii) the result blends into a
+far field: the net's best-fit similarity plus the harmonic interpolation of
+the net's displacement from it (:mod:`deformers.mover_far_field`); without
+it, the outer curves' gradients integrate into drift across the rest of
+the mesh.
 
 Both solves are written for the displacement from rest (``F − I``,
 ``x − X̆``): the same system, but the rest pose gives a zero right-hand side
@@ -95,14 +104,22 @@ from facerig.graph import Node, Port, context_mesh, loading, register_node
 from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
 
-from .frame_kernels import branch_frames, frame_gradients, net_frames
-from .mover_far_field import FIT_ITERATIONS, blend_far_field, reach_weights, similarity_fit
+from .frame_kernels import (branch_frames, compose_rotation_stretch, frame_gradients, net_frames,
+                            rotation_stretch)
+from .mover_far_field import FIT_ITERATIONS, blend_far_field, far_field_rhs, reach_weights, similarity_fit
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
 #: maps it by each intersection corner's affine map (its two branch vectors
 #: and normal), keeping shear, and interpolates that image along the curve.
 CROSS_MODES = ("affine", "width")
+
+#: How gradients are interpolated over the mesh: ``"matrix"``, the nine
+#: entries of ``F`` as they are; ``"log"``, the rotation vector (relative to
+#: the net's best-fit similarity) and the symmetric stretch of each ``F``'s
+#: polar decomposition, recomposed per face (an average of rotations is not
+#: a rotation: interpolated as matrices, a turn shrinks what it turns).
+ROTATION_MODES = ("matrix", "log")
 
 #: A corner between consecutive branches wider than this is treated as flat
 #: (a T-junction): its cross product is too short, or points into the surface.
@@ -560,6 +577,13 @@ class ProfileMover:
         between, where the position targets' ``F`` also fades into T's. The
         far field is exact for a similarity of the whole net and bounded for
         a local pose. ``None``: no far field (the mover everywhere).
+    rotations : {"log", "matrix"}
+        How ``F`` is interpolated over the mesh (``ROTATION_MODES``):
+        ``"log"`` (default) interpolates each sample's rotation (as a rotation
+        vector relative to the net's fit) and stretch apart and recomposes
+        them per face; ``"matrix"`` the nine entries, which shrink where
+        neighbouring curves turn apart (a 90° fold between two curves: the
+        interpolated ``det F`` falls to 0.72; with ``"log"`` it stays 1).
 
     Attributes
     ----------
@@ -581,11 +605,14 @@ class ProfileMover:
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
                  density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
-                 frame_density: float = 1.0, reach: tuple[float, float] | None = REACH):
+                 frame_density: float = 1.0, reach: tuple[float, float] | None = REACH,
+                 rotations: str = "log"):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if not (np.isfinite(frame_density) and frame_density > 0):
             raise CurvenetError(f"frame_density must be a positive number, got {frame_density!r}")
+        if rotations not in ROTATION_MODES:
+            raise CurvenetError(f"rotations must be one of {', '.join(ROTATION_MODES)}, got {rotations!r}")
         if reach is not None:
             try:
                 r = tuple(float(v) for v in reach)
@@ -612,6 +639,7 @@ class ProfileMover:
         self.cross = cross
         self.frame_density = float(frame_density)
         self.reach = reach
+        self.rotations = rotations
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
@@ -631,26 +659,34 @@ class ProfileMover:
         self._frame_ops = self._sample_operators(self._interp)
         self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
-        if reach is not None:
-            self._set_far_field(coarse)
+        self._set_fit(coarse)
 
-    def _set_far_field(self, coarse: Raster) -> None:
-        """Bind-time data of the far field: the blend weights and the fit's operators.
+    def _set_fit(self, coarse: Raster) -> None:
+        """Bind-time data of the net's similarity fit and the far field's blend weights.
 
         Distances are to the nearest binding sample, in net radii (the RMS
         distance of the samples from their centroid), so the reach scales with
         the net. ``_beta`` (per point) blends the result into the far field,
         ``_alpha`` (per face) fades the position targets' ``F`` into the
-        fit's gradient; held points keep weight 1 (they stay at rest).
+        fit's gradient; held points keep weight 1 (they stay at rest). With
+        no far field the fit is only needed by ``rotations="log"`` (the
+        reference its rotations are taken from), with uniform weights.
         """
         b = self.binding
+        self._fit_ok = False
+        self._alpha = np.ones(self._face_mean.shape[0])
+        if self.reach is None and self.rotations == "matrix":
+            return
         samples = b.raster.samples
         radius = float(np.sqrt(((samples - samples.mean(axis=0)) ** 2).sum(axis=1).mean()))
         if not radius > 0:
             raise CurvenetError("the curvenet's samples all lie at one place: no reach can be measured")
-        dist = cKDTree(samples).query(self.rest_points)[0] / radius
-        beta = reach_weights(dist, *self.reach)
-        beta[b.held] = 1.0
+        if self.reach is None:
+            beta = np.ones(self.mesh.n_points)
+        else:
+            dist = cKDTree(samples).query(self.rest_points)[0] / radius
+            beta = reach_weights(dist, *self.reach)
+            beta[b.held] = 1.0
         self._beta = beta
         self._alpha = self._face_mean @ beta
         # The fit weighs each sample by its share of the far field: the
@@ -663,7 +699,7 @@ class ProfileMover:
         np.add.at(area, mesh.face_indices,
                   np.repeat(np.linalg.norm(mesh.face_vector_areas(), axis=1) / mesh.face_counts,
                             mesh.face_counts))
-        z = b.factor.solve(np.where(b.held, 0.0, area * (1.0 - beta)))
+        z = b.factor.solve(np.where(b.held, 0.0, area * (1.0 - beta) if self.reach else area))
         # Fitted on the frame samples (a fifth of the binding's by default),
         # each taking the shares of the binding samples interpolated from it.
         w = self._interp.T @ np.clip(b.kappa * (b.B @ z), 0.0, None)
@@ -688,6 +724,7 @@ class ProfileMover:
         """
         mesh = self.mesh
         live = np.flatnonzero(~self.binding.held[mesh.face_indices[mesh.face_offsets[:-1]]])
+        self._live_faces = live
         slot = np.full(mesh.n_faces, -1)
         slot[live] = np.arange(len(live))
         rows, cols, vals = [], [], []
@@ -828,31 +865,70 @@ class ProfileMover:
         """
         b = self.binding
         to_rhs, to_samples = ops
-        if self.reach is None:
-            g = b.factor.solve(to_rhs @ Gt)
-            rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
-            rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
-            rhs -= self._kBt_rest
-            x = b.factor.solve(rhs)
-            x += self.rest_points
-            return x
-        A, c_rest, c_posed = self.similarity(C)
-        g = b.factor.solve(to_rhs @ Gt)
-        # Position targets fade from the frames' F to the fit's A away from the net.
-        gf = self._face_mean @ g
-        gf *= self._alpha[:, None]
-        gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        A, c_rest, c_posed, gf = self._face_targets(C, Gt, to_rhs)
         rhs = self._face_rhs @ gf.reshape(-1, 3)
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
         rhs -= self._kBt_rest
+        if self.reach is None:
+            x = b.factor.solve(rhs)
+            x += self.rest_points
+            return x
         # The same solve interpolates the net's displacement from the fit
         # T(y) = A (y − c̆) + c: κBᵀ(S C − T(S C̆)).
-        far = self._kBtS @ C
-        far -= self._kBt_rest @ A.T
-        far += np.outer(self._kBt_one, c_rest @ A.T - c_posed)
-        sol = b.factor.solve(np.hstack([rhs, far]))
+        shift = c_posed - A @ c_rest
+        sol = b.factor.solve(far_field_rhs(rhs, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift))
         # The result blends into the far field T(X̆) + h (held points: β = 1).
-        return blend_far_field(sol, self.rest_points, A, c_posed - A @ c_rest, self._beta)
+        return blend_far_field(sol, self.rest_points, A, shift, self._beta)
+
+    def _face_targets(self, C, Gt, to_rhs):
+        """The net's fit and the position solve's per-face ``F − I`` (F', 9)."""
+        b = self.binding
+        A, c_rest, c_posed = self.similarity(C)
+        if self.rotations == "log":
+            # Rotation vectors and stretches relative to the fit, interpolated
+            # apart and recomposed per face (faded to the fit's A away from the net).
+            g = b.factor.solve(to_rhs @ rotation_stretch(Gt, A))
+            gf = compose_rotation_stretch(self._face_mean @ g, self._alpha, A)
+        else:
+            g = b.factor.solve(to_rhs @ Gt)
+            gf = self._face_mean @ g
+            if self.reach is not None:
+                # Position targets fade from the frames' F to the fit's A away from the net.
+                gf *= self._alpha[:, None]
+                gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        return A, c_rest, c_posed, gf
+
+    def face_gradients(self, control_points: np.ndarray) -> np.ndarray:
+        """The per-face deformation gradients the position solve aims at.
+
+        Step 2 of :meth:`deform`: ``F`` interpolated over the mesh, averaged
+        per face (as matrices, or as rotations and stretches), faded into the
+        net's fit beyond the reach.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array
+
+        Returns
+        -------
+        (n_faces, 3, 3) array
+            The identity on faces of held (unreached) parts.
+
+        Examples
+        --------
+        >>> from facerig.mesh import PolyMesh
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> net = Curvenet(m)
+        >>> _ = net.add_curve(net.add_points(vertices=[0, 2]))
+        >>> F = ProfileMover(m, net, reach=None).face_gradients(3.0 * net.rest_positions)
+        >>> bool(np.allclose(F, 3.0 * np.eye(3)))
+        True
+        """
+        C = self._check(control_points)
+        gf = self._face_targets(C, self._gradient_offsets(C), self._frame_ops[0])[3]
+        out = np.tile(np.eye(3), (self.mesh.n_faces, 1, 1))
+        out[self._live_faces] += gf.reshape(-1, 3, 3).transpose(0, 2, 1)
+        return out
 
     def similarity(self, control_points: np.ndarray):
         """The net's robust best-fit similarity from rest to ``control_points``.
@@ -873,7 +949,7 @@ class ProfileMover:
             Centroids: the fit maps ``y`` to ``A (y − c_rest) + c_posed``.
         """
         C = self._check(control_points)
-        if self.reach is None or not self._fit_ok:
+        if not self._fit_ok:
             return np.eye(3), np.zeros(3), np.zeros(3)
         return similarity_fit(self._fit_rest, self._fit_S @ C, self._fit_weights, FIT_ITERATIONS)
 
@@ -946,7 +1022,8 @@ class ProfileMoverNode(Node):
         """The curvenet (its own JSON format), kappa, density, cross mode and frame density."""
         m = self.mover
         return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross,
-                "frame_density": m.frame_density, "reach": None if m.reach is None else list(m.reach)}
+                "frame_density": m.frame_density, "reach": None if m.reach is None else list(m.reach),
+                "rotations": m.rotations}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -964,11 +1041,12 @@ class ProfileMoverNode(Node):
             # Files from before the far field had none.
             reach = data.get("reach")
             reach = None if reach is None else tuple(float(v) for v in reach)
+            rotations = str(data.get("rotations", "matrix"))
             shared = context.get("binding") if isinstance(context, Mapping) else None
             if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
                     and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
                 return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross,
-                                        frame_density=frame_density, reach=reach))
+                                        frame_density=frame_density, reach=reach, rotations=rotations))
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
-                                    frame_density=frame_density, reach=reach))
+                                    frame_density=frame_density, reach=reach, rotations=rotations))

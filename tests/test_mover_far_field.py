@@ -63,8 +63,10 @@ def test_far_field_keeps_rest_and_similarity_exact(twisted):
 
 def test_a_reach_beyond_the_mesh_is_the_mover_alone(twisted):
     mesh, net, C = twisted
-    plain = ProfileMover(mesh, net, reach=None).deform(C)
-    wide = ProfileMover(mesh, net, reach=(1e6, 2e6)).deform(C)
+    # (As matrices: log rotations are taken relative to the fit, whose
+    # weights come from the far field.)
+    plain = ProfileMover(mesh, net, reach=None, rotations="matrix").deform(C)
+    wide = ProfileMover(mesh, net, reach=(1e6, 2e6), rotations="matrix").deform(C)
     assert np.abs(wide - plain).max() <= 1e-10 * mesh.bounding_box_diagonal()
 
 

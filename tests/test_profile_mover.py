@@ -84,13 +84,14 @@ def random_similarity(seed=3, scale=1.7):
     return scale * q, rng.normal(size=3)
 
 
-@pytest.fixture(scope="module", params=[("quad", "affine"), ("tri", "affine"), ("quad", "width")],
+@pytest.fixture(scope="module", params=[("quad", "affine", "matrix"), ("tri", "affine", "matrix"),
+                                        ("quad", "width", "matrix"), ("quad", "affine", "log")],
                 ids=lambda p: "-".join(p))
 def grid(request):
-    kind, cross = request.param
+    kind, cross, rotations = request.param
     mesh, sigma = mirror_grid(kind=kind, extra_component=True)
     net = spider_net(mesh)
-    return mesh, sigma, net, ProfileMover(mesh, net, cross=cross)
+    return mesh, sigma, net, ProfileMover(mesh, net, cross=cross, rotations=rotations)
 
 
 def test_rest_in_rest_out(grid):
@@ -138,8 +139,12 @@ def test_gradients_are_rotations_for_a_rotated_net(grid):
 
 
 def test_deform_with_the_nets_own_gradients_is_deform(grid):
-    _, _, net, mover = grid
+    mesh, _, net, mover = grid
     C = smooth_pose(net.rest_positions)
+    if mover.rotations == "log":
+        # Rotations are taken from the frames before they are interpolated to
+        # the binding's samples: the same only when every sample is a frame.
+        mover = ProfileMover(mesh, net, binding=mover.binding, rotations="log", frame_density=mover.density)
     assert np.abs(mover.deform_with(C, mover.gradients(C)) - mover.deform(C)).max() < 1e-12
 
 
