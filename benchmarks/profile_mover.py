@@ -1,13 +1,15 @@
 """Profile Mover benchmarks: fidelity against ICT sculpts, and per-frame cost.
 
-Fidelity: a mouth curvenet is built on the ICT neutral (the lip seam as the
-mesh's own edge loop through the landmarks, lip borders, two loops, an outer
-anchor loop, twelve spokes); each of four sculpted expressions poses the net
-(``curvenet.points_on(sculpt)``), and the Profile Mover's surface is compared
-with the sculpt over the face points the sculpt moves (more than 5 % of its
-largest displacement), relative to the sculpt's mean displacement there —
-next to harmonic interpolation of the displacements on the same net and
-factor.
+Fidelity, on three nets on the ICT neutral (the face rig's own net; a sparse
+mouth net; a dense one: lip seam as the mesh's own edge loop through the
+landmarks, lip borders, loops, an outer anchor loop, spokes): each of four
+sculpted expressions poses the net (``curvenet.points_on(sculpt)``), and the
+Profile Mover's surface is compared with the sculpt over the face points the
+sculpt moves (more than 5 % of its largest displacement), relative to the
+sculpt's mean displacement there — next to harmonic interpolation of the
+displacements on the same net and factor, the mover with its far field or
+its log rotations off, and the residual form. Two strip studies: the far
+field's drift, and a fold between two curves (rotations).
 
 Timing: per-frame ``deform`` next to the two bare triangular solves it needs
 on the same factor (9 and 3 right-hand sides), medians of repeated runs in one process, on
@@ -28,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deformers.profile_mover import ProfileMover
+from deformers.profile_mover import REACH, ProfileMover
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.io import read_mesh
@@ -144,7 +146,7 @@ def edge_loop(mesh: PolyMesh, start: int, toward: int, limit: int | None = None,
 
 def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_every: int = 2,
                   bag_depth: int = 12, anchor=(95.0, 5.6, 9.5, 0.5, 1.5),
-                  far_loops=(0.25, 0.5, 0.75)) -> Curvenet:
+                  far_loops=(0.25, 0.5, 0.75), loops=("lip_border", "loop_inner", "loop_outer")) -> Curvenet:
     """The mouth net on the ICT neutral.
 
     ICT welds the lips to the mouth socket, so the lip seam is not a boundary
@@ -175,6 +177,9 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
     far_loops : sequence of float
         Loops between the outer mouth loop and the anchor, as fractions of
         the way out.
+    loops : sequence of str
+        Which of the mouth loops to build (``lip_border``, ``loop_inner``,
+        ``loop_outer``), inside out.
 
     Returns
     -------
@@ -205,11 +210,12 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
     c2, s2 = np.cos(phi) ** 2, np.sin(phi) ** 2
     r_border = r_seam + 0.3 * c2 + np.where(up, top, bottom) * s2
     half = 0.5 * np.linalg.norm(lm["mouth_corner_l"] - lm["mouth_corner_r"])   # ≈ 2.3 cm on ICT
-    loops = {
+    radii = {
         "lip_border": r_border,
         "loop_inner": r_border + half * (0.45 * c2 + np.where(up, 0.25, 0.45) * s2),
         "loop_outer": r_border + half * (1.0 * c2 + np.where(up, 0.5, 0.95) * s2),
     }
+    loops = {k: radii[k] for k in loops}
     comp = mesh.components
     face_ok = mesh.face_components == comp[upper]
     net = Curvenet(mesh)
@@ -283,6 +289,26 @@ def ict_mouth_net(mesh: PolyMesh, landmarks: dict, per_loop: int = 24, spoke_eve
     return net
 
 
+def sparse_mouth_net(mesh: PolyMesh, landmarks: dict) -> Curvenet:
+    """A sparse mouth net on the ICT neutral: the lip seam, two loops (the
+    lip border and the outer mouth loop), the anchor loop and eight spokes;
+    no mouth bag, no loops between the mouth and the anchor.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The ICT neutral.
+    landmarks : dict
+        The parsed ``landmarks.json``.
+
+    Returns
+    -------
+    Curvenet
+    """
+    return ict_mouth_net(mesh, landmarks, per_loop=16, spoke_every=2, bag_depth=0, far_loops=(),
+                         loops=("lip_border", "loop_outer"))
+
+
 def polar_net(mesh: PolyMesh, centre_xy, radii, per_loop: int = 24, spokes: int = 8) -> Curvenet:
     """A generic front-projected net: closed loops about a centre joined by spokes (timing)."""
     phi = 2 * np.pi * np.arange(per_loop) / per_loop
@@ -319,45 +345,50 @@ def sculpt_gradients(mesh: PolyMesh, posed: np.ndarray) -> np.ndarray:
     return np.stack([e1, e2, n], -1) @ np.linalg.inv(np.stack([r1, r2, rn / ra[:, None]], -1))
 
 
-NET_VARIANTS = (
-    ("default (bag 12 rings, 3 far loops, squared anchor)", {}),
-    ("mouth bag 16 rings deep", {"bag_depth": 16}),
-    ("mouth bag 20 rings deep", {"bag_depth": 20}),
-    ("one far loop", {"far_loops": (0.5,)}),
-    ("elliptic anchor under the cheeks (in moving skin)", {"anchor": (78.0, 5.3, 8.5, 1.0, 0.0),
-                                                            "far_loops": (0.5,)}),
-    ("24 spokes", {"spoke_every": 1}),
-)
-
-
-def fidelity(mesh: PolyMesh, net: Curvenet, with_oracle: bool = True):
-    """Errors of the Profile Mover (both cross modes), of harmonic interpolation
-    and (optionally) of the solves fed the sculpt's own gradients, per sculpt."""
-    binding = Binding(mesh, net)
-    mover = ProfileMover(mesh, net, binding=binding)
-    paper = ProfileMover(mesh, net, binding=binding, cross="width")
+#: The methods of the fidelity tables: label → function (mover, binding, posed, sculpt) → points.
+def _methods(mesh: PolyMesh, net: Curvenet, binding: Binding, oracle: bool):
+    movers = {
+        "mover": ProfileMover(mesh, net, binding=binding),
+        "no far field": ProfileMover(mesh, net, binding=binding, reach=None),
+        "matrix F": ProfileMover(mesh, net, binding=binding, rotations="matrix"),
+        "neither (before)": ProfileMover(mesh, net, binding=binding, reach=None, rotations="matrix"),
+        "residual": ProfileMover(mesh, net, binding=binding, form="residual"),
+    }
     rest_c = net.rest_positions
+    out = {"harmonic": lambda posed, sculpt: mesh.points + binding.solve(binding.S @ (posed - rest_c))}
+    for k, m in movers.items():
+        out[k] = (lambda m: lambda posed, sculpt: m.deform(posed))(m)
+    if oracle:
+        m = movers["mover"]
+        out["oracle F"] = lambda posed, sculpt: m.deform_with(
+            posed, sculpt_gradients(mesh, sculpt)[binding.surface.face])
+    return out
+
+
+def fidelity(mesh: PolyMesh, net: Curvenet, with_oracle: bool = False):
+    """Errors of the Profile Mover (default, and with its far field or log
+    rotations off), the residual form, harmonic interpolation and
+    (optionally) the solves fed the sculpt's own gradients, per sculpt."""
+    binding = Binding(mesh, net)
+    methods = _methods(mesh, net, binding, with_oracle)
     face = mesh.components == mesh.components[net.bindings()[1][0, 0]]
     rows, shapes = [], {}
     for name in EXPRESSIONS:
         sculpt = read_mesh(ICT / f"{name}.obj").points
         posed = net.points_on(sculpt)
-        pm = mover.deform(posed)
-        harm = mesh.points + binding.solve(binding.S @ (posed - rest_c))
         disp = np.linalg.norm(sculpt - mesh.points, axis=1)
         moved = face & (disp > 0.05 * disp[face].max())
         scale = disp[moved].mean()
         row = {"name": name, "moved": int(moved.sum()), "scale": scale}
-        runs = [("harmonic", harm), ("mover", pm), ("paper", paper.deform(posed))]
-        if with_oracle:
-            runs.append(("oracle", mover.deform_with(posed, sculpt_gradients(mesh, sculpt)[binding.surface.face])))
-        for key, x in runs:
+        got = {}
+        for key, fn in methods.items():
+            x = got[key] = fn(posed, sculpt)
             e = np.linalg.norm(x - sculpt, axis=1) / scale
             row[key] = (e[moved].mean(), np.percentile(e[moved], 95))
             # what moves that should not: the still face points
             row[key + "_still"] = np.linalg.norm(x - mesh.points, axis=1)[face & ~moved].mean() / scale
         rows.append(row)
-        shapes[name] = (sculpt, harm, pm, moved, scale)
+        shapes[name] = (sculpt, got["harmonic"], got["mover"], moved, scale)
     return binding, rows, shapes
 
 
@@ -371,7 +402,7 @@ def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
     crop = face & (cen[:, 2] > 4.0) & (cen[:, 1] > -11) & (cen[:, 1] < 5) & (np.abs(cen[:, 0]) < 9.5)
     cmap = plt.get_cmap("inferno")
     names = list(shapes)
-    fig, axes = plt.subplots(len(names), 4, figsize=(12, 3.2 * len(names)), dpi=90, squeeze=False)
+    fig, axes = plt.subplots(len(names), 4, figsize=(12, 3.2 * len(names)), dpi=50, squeeze=False)
     fig.subplots_adjust(left=0.0, right=0.9, bottom=0.0, top=0.97, wspace=0.0, hspace=0.08)
     for row, name in zip(axes, names):
         sculpt, harm, pm, moved, scale = shapes[name]
@@ -395,41 +426,11 @@ def picture(mesh: PolyMesh, net: Curvenet, shapes: dict, path: Path) -> None:
     plt.close(fig)
 
 
-LOSSES = """Where and why (see the pictures; numbers from the tables above):
-
-- The anchor loop must sit in skin the sculpts leave still. With an elliptic anchor
-  under the cheeks (the 'in moving skin' row below) the smile moves the anchor
-  itself; beyond it the interpolated gradients are the anchor's, not the identity,
-  and the position solve integrates them over the temple and forehead, so the
-  mover lost mouthSmile_L badly. The default anchor is squared off to pass behind
-  the jaw, down the neck and above the cheekbones beside the eyes. In a rig the
-  `radial` gate of DESIGN.md does the same job.
-- mouthClose: the loss is inside the mouth (third column of the loss picture):
-  the back of the mouth socket, beyond the mouth bag loop, and the inner lips. No
-  curve reaches the deep socket, so its gradients are averages of the bag's and the
-  solve integrates them along the whole bag; harmonic interpolation only carries
-  the bag's displacement in. It is also the sculpt with the most shear across the
-  curves (the lips press and roll). Fixes: a curve at the back of the mouth bag
-  (the `depth` map's far end), or gate the socket by `depth`; and the paper's
-  two-sided cut-cell form, which makes the lip seam a hinge.
-- The frames: curve frames see the tangent exactly, the cross direction only at
-  intersections (`cross="affine"`) or not at all (`cross="width"`, the paper's
-  orthogonal frame with widths, which only ties harmonic on this net), and the
-  normal through corner normals that sit about 10° (median) off the surface normal
-  here (lip roll, nostril sides). The oracle column (the sculpt's own gradients at
-  the samples, same solves) is the ceiling of the single-sided form on this net.
-- The comparison depends on the net (last table): the mover wins the median on the
-  default net and most variants, but a deeper mouth bag helps harmonic
-  interpolation more (it pins the socket directly), and there the mover loses the
-  median.
-"""
-
-
-def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
-    """Where the Profile Mover is worse than harmonic interpolation: the mouth
-    from the front, from the character's left, and its inside from the
-    midline, coloured by the difference of the two errors (red: the mover is
-    worse), for the sculpts ``names``."""
+def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path, title: str = "") -> None:
+    """Where the Profile Mover is worse than harmonic interpolation (red) and
+    where it is better (blue): the mouth from the front, from the
+    character's left, and its inside from the midline, coloured by the
+    difference of the two errors, for the sculpts ``names``."""
     import matplotlib.pyplot as plt
 
     P = mesh.points
@@ -440,8 +441,10 @@ def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
              ("left side", "side", box & (cen[:, 0] > 0.0) & (cen[:, 2] > 4)),
              ("inside: left half from the midline", (-90.0, 0.0), box & (cen[:, 0] > 0.05) & (cen[:, 2] > 4)))
     cmap = plt.get_cmap("RdBu_r")
-    fig, axes = plt.subplots(len(names), 3, figsize=(13, 4.2 * len(names)), dpi=90, squeeze=False)
-    fig.subplots_adjust(left=0.0, right=0.88, bottom=0.0, top=0.93, wspace=0.0, hspace=0.12)
+    fig, axes = plt.subplots(len(names), 3, figsize=(13, 4.2 * len(names)), dpi=45, squeeze=False)
+    fig.subplots_adjust(left=0.0, right=0.88, bottom=0.0, top=0.95, wspace=0.0, hspace=0.12)
+    if title:
+        fig.suptitle(title, fontsize=12)
     for row, name in zip(axes, names):
         sculpt, harm, pm, moved, scale = shapes[name]
         diff = (np.linalg.norm(pm - sculpt, axis=1) - np.linalg.norm(harm - sculpt, axis=1)) / scale
@@ -451,9 +454,90 @@ def loss_picture(mesh: PolyMesh, shapes: dict, names, path: Path) -> None:
             ax.set_title(f"{name}, {label}", fontsize=10)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(-0.3, 0.3))
     fig.colorbar(sm, cax=fig.add_axes([0.9, 0.25, 0.02, 0.5]),
-                 label="(mover − harmonic) error / mean |d|\nred: mover worse")
+                 label="(mover − harmonic) error / mean |d|\nred: mover worse, blue: harmonic worse")
     fig.savefig(path)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------
+# the far field and the rotations, on strips
+
+
+def flat_strip(nx: int = 80, ny: int = 16, length: float = 4.0, width: float = 1.0) -> PolyMesh:
+    """A flat quad strip, ``x ∈ [0, length]``, ``y ∈ [−width/2, width/2]``, ``z = 0``."""
+    xs, ys = np.meshgrid(np.linspace(0, length, nx + 1), np.linspace(-width / 2, width / 2, ny + 1))
+    P = np.stack([xs.ravel(), ys.ravel(), 0 * xs.ravel()], 1)
+    v = lambda i, j: j * (nx + 1) + i  # noqa: E731
+    f = [[v(i, j), v(i + 1, j), v(i + 1, j + 1), v(i, j + 1)] for j in range(ny) for i in range(nx)]
+    return PolyMesh(P, [4] * len(f), np.ravel(f))
+
+
+def fold(P: np.ndarray, start: float = 1.0, arc: float = 2.0, angle: float = np.pi / 2) -> np.ndarray:
+    """An isometric bend of the plane z = 0 about y: flat up to ``start``, a
+    circular arc of length ``arc`` turning by ``angle``, flat again."""
+    x, y, z = np.asarray(P, dtype=float).T
+    r = arc / angle
+    th = np.clip(x - start, 0, arc) / r
+    out = np.stack([start + r * np.sin(th) - z * np.sin(th) + np.minimum(x - start, 0), y,
+                    r * (1 - np.cos(th)) + z * np.cos(th)], 1)
+    beyond = np.maximum(x - start - arc, 0)
+    out[:, 0] += beyond * np.cos(angle)
+    out[:, 2] += beyond * np.sin(angle)
+    return out
+
+
+def fold_net(mesh: PolyMesh) -> Curvenet:
+    """Two bowed curves across :func:`flat_strip`, at x ≈ 0.5 and x ≈ 3.5."""
+    net = Curvenet(mesh)
+    ys = np.linspace(-0.4, 0.4, 5)
+    for k, x0 in enumerate((0.5, 3.5)):
+        net.add_curve(net.add_points(positions=np.c_[x0 + 0.6 * ys ** 2 - 0.05, ys, 0 * ys]), name=f"rung{k}")
+    return net
+
+
+def fold_study() -> list[str]:
+    """The two curves of :func:`fold_net`, the far one turned by a fold between
+    them: the interpolated gradients' determinant between the curves and the
+    result's face areas, as matrices and as rotations."""
+    mesh = flat_strip()
+    net = fold_net(mesh)
+    cen = np.add.reduceat(mesh.points[mesh.face_indices], mesh.face_offsets[:-1]) / 4
+    between = (cen[:, 0] > 0.5) & (cen[:, 0] < 3.5)
+    a0 = np.linalg.norm(mesh.face_vector_areas(), axis=1)[between]
+    lines = ["| fold | F interpolated as | det F min / mean | face area ratio min / mean | largest error |",
+             "|---:|---|---:|---:|---:|"]
+    for deg in (45, 90):
+        C = fold(net.rest_positions, angle=np.deg2rad(deg))
+        want = fold(mesh.points, angle=np.deg2rad(deg))
+        for mode in ("matrix", "log"):
+            mover = ProfileMover(mesh, net, rotations=mode, reach=None)
+            d = np.linalg.det(mover.face_gradients(C)[between])
+            out = mover.deform(C)
+            ar = np.linalg.norm(mesh.with_points(out).face_vector_areas(), axis=1)[between] / a0
+            lines.append(f"| {deg}° | {mode} | {d.min():.3f} / {d.mean():.3f} | {ar.min():.3f} / {ar.mean():.3f} "
+                         f"| {np.linalg.norm(out - want, axis=1).max():.3f} |")
+    return lines + [""]
+
+
+def drift_study() -> list[str]:
+    """A long strip with a spider net near one end whose inner loop turns: how far the far end moves."""
+    from tests.test_mover_far_field import spider_net, strip, bump
+    mesh = strip()
+    net = spider_net(mesh, surface=bump)
+    X = net.rest_positions
+    inner = np.linalg.norm(X[:, :2], axis=1) < 0.45
+    c, s = np.cos(0.35), np.sin(0.35)
+    C = X.copy()
+    C[inner, :2] = X[inner, :2] @ np.array([[c, -s], [s, c]]).T
+    C[inner, 2] += 0.1
+    far = mesh.points[:, 1] > 3.0
+    lines = ["| far field | far end's largest move | net samples' largest move |", "|---|---:|---:|"]
+    for reach in (None, REACH):
+        mover = ProfileMover(mesh, net, reach=reach)
+        moved = np.linalg.norm(mover.deform(C) - mesh.points, axis=1)[far].max()
+        lines.append(f"| {'none' if reach is None else f'reach = {reach}'} | {moved:.3f} | "
+                     f"{np.linalg.norm(mover.binding.S @ (C - X), axis=1).max():.3f} |")
+    return lines + [""]
 
 
 # ---------------------------------------------------------------------------
@@ -464,36 +548,46 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
     """Median ms of each step of ``deform``, timed in place in the order a frame runs them.
 
     Re-traces ``ProfileMover._solve`` step by step (private attributes: this
-    is a measurement of its internals); the bare solves run between rounds,
-    as in :func:`timing_row`, so caches are alike.
+    is a measurement of its internals; default settings: far field, log
+    rotations); the bare solves run between rounds, as in
+    :func:`timing_row`, so caches are alike.
     """
+    from deformers.frame_kernels import compose_rotation_stretch, rotation_stretch
+    from deformers.mover_far_field import blend_far_field, far_field_rhs
     b = mover.binding
     to_rhs, to_samples = mover._frame_ops
     n = b.mesh.n_points
-    rhs9, rhs3 = np.zeros((n, 9)), np.zeros((n, 3))
-    steps = ("frames and F", "κBᵀP F", "solve (N, 9)", "face means", "face products",
-             "sample terms", "solve (N, 3)", "rest added")
+    rhs9, rhs6 = np.zeros((n, 9)), np.zeros((n, 6))
+    steps = ("frames and F", "fit", "rotations split", "κBᵀP", "solve (N, 9)", "face means + compose",
+             "face products", "sample terms", "far-field terms", "solve (N, 6)", "blend")
     rows = []
     for _ in range(3 * repeat):
         b.factor.solve(rhs9)
-        b.factor.solve(rhs3)
+        b.factor.solve(rhs6)
         t = [time.perf_counter()]
         Gt = mover._gradient_offsets(C)
         t.append(time.perf_counter())
-        r = to_rhs @ Gt
+        A, c_rest, c_posed = mover.similarity(C)
+        t.append(time.perf_counter())
+        H = rotation_stretch(Gt, A)
+        t.append(time.perf_counter())
+        r = to_rhs @ H
         t.append(time.perf_counter())
         g = b.factor.solve(r)
         t.append(time.perf_counter())
-        fm = mover._face_mean @ g
+        gf = compose_rotation_stretch(mover._face_mean @ g, mover._alpha, A)
         t.append(time.perf_counter())
-        rhs = mover._face_rhs @ fm.reshape(-1, 3)
+        rhs = mover._face_rhs @ gf.reshape(-1, 3)
         t.append(time.perf_counter())
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
         rhs -= mover._kBt_rest
         t.append(time.perf_counter())
-        x = b.factor.solve(rhs)
+        shift = c_posed - A @ c_rest
+        full = far_field_rhs(rhs, mover._kBtS @ C, mover._kBt_rest, mover._kBt_one, A, shift)
         t.append(time.perf_counter())
-        x += mover.rest_points
+        sol = b.factor.solve(full)
+        t.append(time.perf_counter())
+        blend_far_field(sol, mover.rest_points, A, shift, mover._beta)
         t.append(time.perf_counter())
         rows.append(np.diff(t))
     return dict(zip(steps, 1e3 * np.median(rows, axis=0)))
@@ -509,88 +603,148 @@ def timing_row(label: str, mesh: PolyMesh, net: Curvenet, repeat: int, pose=None
     t0 = time.perf_counter()
     mover = ProfileMover(mesh, net, binding=binding)
     t_pre = time.perf_counter() - t0
+    plain = ProfileMover(mesh, net, binding=binding, reach=None, rotations="matrix")
     C = net.rest_positions if pose is None else pose
     if pose is None:
         rng = np.random.default_rng(0)
         C = C + 0.05 * mesh.mean_edge_length() * rng.normal(size=C.shape)
-    rhs = np.random.default_rng(1).normal(size=(mesh.n_points, 12))
-    rhs9, rhs3 = np.ascontiguousarray(rhs[:, :9]), np.ascontiguousarray(rhs[:, 9:])
-    # Alternate the three, call by call, so drifts in machine load hit all alike.
-    t_solve, t_pair, t_deform = [], [], []
-    binding.factor.solve(rhs)
+    rhs = np.random.default_rng(1).normal(size=(mesh.n_points, 15))
+    rhs9, rhs3, rhs6 = (np.ascontiguousarray(rhs[:, a:b]) for a, b in ((0, 9), (9, 12), (9, 15)))
+    # Alternate them, call by call, so drifts in machine load hit all alike.
+    t_pair, t_pair6, t_deform, t_plain = [], [], [], []
     mover.deform(C)
+    plain.deform(C)
     for _ in range(3 * repeat):
         t0 = time.perf_counter()
-        binding.factor.solve(rhs)
-        t1 = time.perf_counter()
         binding.factor.solve(rhs9)
         binding.factor.solve(rhs3)
+        t1 = time.perf_counter()
+        binding.factor.solve(rhs9)
+        binding.factor.solve(rhs6)
         t2 = time.perf_counter()
         mover.deform(C)
         t3 = time.perf_counter()
-        t_solve.append(t1 - t0)
-        t_pair.append(t2 - t1)
+        plain.deform(C)
+        t4 = time.perf_counter()
+        t_pair.append(t1 - t0)
+        t_pair6.append(t2 - t1)
         t_deform.append(t3 - t2)
-    ts, tp, td = (float(np.median(v)) for v in (t_solve, t_pair, t_deform))
+        t_plain.append(t4 - t3)
+    tp, tp6, td, tpl = (float(np.median(v)) for v in (t_pair, t_pair6, t_deform, t_plain))
     return {"label": label, "points": mesh.n_points, "samples": binding.raster.n_samples,
-            "frames": mover._frames.M, "bind": t_bind, "factor": t_factor, "pre": t_pre, "solve12": ts,
-            "solve9_3": tp, "deform": td, "ratio": td / tp, "steps": frame_breakdown(mover, C, repeat)}
+            "frames": mover._frames.M, "bind": t_bind, "factor": t_factor, "pre": t_pre,
+            "solve9_3": tp, "solve9_6": tp6, "deform": td, "plain": tpl, "ratio": td / tp, "ratio6": td / tp6,
+            "steps": frame_breakdown(mover, C, repeat)}
 
 
-def fidelity_section(mesh: PolyMesh, net: Curvenet, landmarks: dict) -> list[str]:
-    """Run the fidelity study on the ICT sculpts; write its pictures; return its Markdown lines."""
-    binding, rows, shapes = fidelity(mesh, net)
+def _fmt(r, k):
+    return f"{r[k][0]:.3f} / {r[k][1]:.3f}"
+
+
+def net_table(label: str, mesh: PolyMesh, net: Curvenet, picture_name: str, with_oracle: bool = False,
+              front_picture: str | None = None) -> tuple[list[str], dict]:
+    """The fidelity table of one net, its medians and its loss picture."""
+    binding, rows, shapes = fidelity(mesh, net, with_oracle)
     kinds = net.point_kinds()
-    lines = [
-        "## Fidelity on the ICT-FaceKit sculpts", "",
-        f"Net (`ict_mouth_net`): lip seam (the mesh's edge loop through the landmarks), loops "
-        f"{', '.join(c.name for c in net.curves if c.closed and c.name != 'lip_seam')}, "
-        f"{sum(c.name.startswith('spoke') for c in net.curves)} spokes; "
-        f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
-        f"{binding.raster.n_samples} samples; κ = {binding.kappa:.3g}; "
-        f"{len(binding.unreached)} unreached components held at rest.", "",
-        "Error = |reconstruction − sculpt| over the face points the sculpt moves (> 5 % of its "
-        "largest displacement), divided by the sculpt's mean displacement there. Harmonic = "
-        "`binding.solve(S @ (posed − rest))` added to rest, same net and factor. "
-        "'still' = mean motion of the face points the sculpt leaves (≤ 5 %), same units.", "",
-        "Profile Mover = `ProfileMover(..., cross=\"affine\")` (default: the cross direction "
-        "mapped by each intersection corner's affine map); paper widths = `cross=\"width\"` "
-        "(the paper's orthogonal frame with width ratio w/w̆).", "",
-        "Oracle = the same two solves fed the sculpt's own deformation gradients at the samples "
-        "(`deform_with`): what perfect frames would give with this net and the single-sided form.", "",
-        "| sculpt | moved pts | mean disp (cm) | harmonic mean / p95 | paper widths mean / p95 "
-        "| Profile Mover mean / p95 | oracle F mean / p95 | still: harmonic / paper / mover |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    keys = ["harmonic", "mover", "no far field", "matrix F", "neither (before)", "residual"]
+    keys += ["oracle F"] if with_oracle else []
+    lines = [f"#### {label}", "",
+             f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
+             f"{len(net.curves)} curves ({', '.join(c.name for c in net.curves[:12])}"
+             f"{', …' if len(net.curves) > 12 else ''}), {binding.raster.n_samples} samples.", "",
+             "| sculpt | moved pts | mean disp (cm) | " + " | ".join(f"{k} mean / p95" for k in keys)
+             + " | still: harmonic / mover |",
+             "|---|---:|---:|" + "---:|" * len(keys) + "---:|"]
     for r in rows:
-        lines.append(f"| {r['name']} | {r['moved']} | {r['scale']:.3f} | "
-                     + " | ".join(f"{r[k][0]:.3f} / {r[k][1]:.3f}" for k in ("harmonic", "paper", "mover", "oracle"))
-                     + f" | {r['harmonic_still']:.3f} / {r['paper_still']:.3f} / {r['mover_still']:.3f} |")
-    med = {k: np.median([r[k][0] for r in rows]) for k in ("harmonic", "paper", "mover", "oracle")}
-    lines += ["", f"Median of the means over the four sculpts: harmonic {med['harmonic']:.3f}, "
-              f"paper widths {med['paper']:.3f}, Profile Mover {med['mover']:.3f}, oracle F {med['oracle']:.3f}.",
-              "", "![ICT](profile_mover_ict.png)", ""]
-    picture(mesh, net, shapes, RESULTS / "profile_mover_ict.png")
-    losing = [r["name"] for r in rows if r["mover"][0] > r["harmonic"][0]]
-    if losing:
-        loss_picture(mesh, shapes, losing, RESULTS / "profile_mover_ict_loss.png")
-        lines += [f"Sculpts where the Profile Mover loses: {', '.join(losing)}.", "",
-                  "![where it loses](profile_mover_ict_loss.png)", ""]
-    lines += [LOSSES, "", "### How much the comparison depends on the net", "",
-              "Medians of the four means on variants of `ict_mouth_net` (same protocol):", "",
-              "| net | harmonic | paper widths | Profile Mover |", "|---|---:|---:|---:|"]
-    for label, kw in NET_VARIANTS:
-        v = ict_mouth_net(mesh, landmarks, **kw)
-        _, vrows, _ = fidelity(mesh, v, with_oracle=False)
-        vm = {k: np.median([r[k][0] for r in vrows]) for k in ("harmonic", "paper", "mover")}
-        lines.append(f"| {label} | {vm['harmonic']:.3f} | {vm['paper']:.3f} | {vm['mover']:.3f} |")
-    lines.append("")
-    print("\n".join(lines[-12:]))
-    return lines
+        lines.append(f"| {r['name']} | {r['moved']} | {r['scale']:.3f} | " + " | ".join(_fmt(r, k) for k in keys)
+                     + f" | {r['harmonic_still']:.3f} / {r['mover_still']:.3f} |")
+    med = {k: float(np.median([r[k][0] for r in rows])) for k in keys}
+    p95 = {k: float(np.median([r[k][1] for r in rows])) for k in keys}
+    lines.append("| **median** | | | " + " | ".join(f"**{med[k]:.3f}** / {p95[k]:.3f}" for k in keys) + " | |")
+    wins = [r["name"] for r in rows if r["mover"][0] < r["harmonic"][0]]
+    lines += ["", f"The mover beats harmonic on {len(wins)} of {len(rows)} sculpts"
+              + (f" ({', '.join(wins)})" if wins else "") + f" and {'wins' if med['mover'] < med['harmonic'] else 'loses'}"
+              f" the median ({med['mover']:.3f} against {med['harmonic']:.3f}).", ""]
+    loss_picture(mesh, shapes, list(shapes), RESULTS / picture_name, title=label)
+    lines += [f"![{label}: where each loses](benchmarks/results/{picture_name})", ""]
+    if front_picture:
+        picture(mesh, net, shapes, RESULTS / front_picture)
+        lines += [f"![{label}: errors from the front](benchmarks/results/{front_picture})", ""]
+    return lines, {"median": med, "rows": rows}
+
+
+LOSSES = """Reading the tables (numbers above; red in the pictures: the mover worse,
+blue: harmonic worse):
+
+- **Far field.** Without it (column 'no far field') the single-sided mover
+  integrates the outer curves' gradients beyond the net: on the face rig's own
+  net mouthSmile_L moves the side of the head and the error is 0.50. The far
+  field (`reach`, in net radii) blends the result into the net's robust
+  best-fit similarity plus harmonic interpolation of the displacement from it.
+  It costs jawOpen on the face rig's net (0.156 without, 0.202 with): that
+  net's anchor loop moves with the jaw, and the far field follows it.
+- **Rotations.** Interpolated as rotation vectors and stretches ('mover'
+  against 'matrix F') the jaw and lip turns do not shrink: mouthClose, the
+  sculpt with the most lip roll, gains most on every net.
+- **Residual form** (`form="residual"`: harmonic displacement relative to
+  the net's fit plus a gradient correction, which vanishes where the frames
+  agree with the harmonic gradients). It wins the median on all three nets,
+  by 0.002–0.014, and is the better of the two on mouthClose everywhere and
+  on mouthSmile_L on the sparse net; it loses mouthFunnel on the face rig's
+  net to harmonic, which the mover wins. The mover stays the default (more
+  sculpts won against harmonic), the residual form is an option.
+- **Where the mover still loses**: inside the mouth and on the lips of
+  mouthClose on every net (the lips press and roll: shear across the lip
+  seam that single-sided frames cannot hold), and the cheek of mouthSmile_L
+  on the sparse net, whose one loop between the lips and the anchor leaves a
+  wide gap the frames are interpolated across. The lip seam as a hinge (the
+  paper's two-sided form) is not built.
+"""
+
+
+def fidelity_section(mesh: PolyMesh, landmarks: dict, quick: bool = False) -> tuple[list[str], dict]:
+    """Run the fidelity study on the ICT sculpts on three nets; write pictures; return Markdown lines."""
+    from rigs.face import build
+    rig = build(mesh, ICT / "landmarks.json", contact=False, untangle=False)
+    nets = (("The face rig's own net (`rigs.face.build(...).curvenet`)", rig.mesh, rig.curvenet,
+             "profile_mover_rig_loss.png", False, "profile_mover_ict.png"),
+            ("Sparse net (`sparse_mouth_net`: lip seam, lip border, one loop, anchor, 8 spokes)", mesh,
+             sparse_mouth_net(mesh, landmarks), "profile_mover_sparse_loss.png", False, None),
+            ("Dense net (`ict_mouth_net`: seam, mouth bag, 3 loops, 3 far loops, anchor, 12 spokes)", mesh,
+             ict_mouth_net(mesh, landmarks), "profile_mover_dense_loss.png", not quick, None))
+    lines = [
+        "### Fidelity on the ICT-FaceKit sculpts", "",
+        "Each sculpt poses the net (`net.points_on(sculpt)`). Error = |reconstruction − sculpt| over the "
+        "face points the sculpt moves (> 5 % of its largest displacement), divided by the sculpt's mean "
+        "displacement there; mean / p95 per sculpt, and the median over the four sculpts of each. "
+        "harmonic = `binding.solve(S @ (posed − rest))` added to rest, same net and factor. mover = "
+        "`ProfileMover(mesh, net)` with its defaults (far field `reach=(0.3, 0.7)`, `rotations=\"log\"`); "
+        "'no far field' = `reach=None`; 'matrix F' = `rotations=\"matrix\"`; 'neither (before)' = both "
+        "off, the mover before this round; residual = `form=\"residual\"` (harmonic displacement plus a "
+        "gradient correction from the frames); oracle F = the same solves fed the "
+        "sculpt's own gradients at the samples (`deform_with`). 'still' = mean motion of the face points "
+        "the sculpt leaves (≤ 5 %), same units.", ""]
+    summary = {}
+    for label, m, net, pic, oracle, front in nets:
+        part, summary[label] = net_table(label, m, net, pic, oracle, front)
+        lines += part
+        print("\n".join(part[-8:]), flush=True)
+    lines += [LOSSES, "", "### The far field on a strip", "",
+              "A long strip (`tests/test_mover_far_field.py`: x ∈ [−1, 1], y ∈ [−1, 7]) with a spider net "
+              "near one end; the pose turns the inner loop 0.35 rad and lifts it, the outer loop stays:", ""]
+    lines += drift_study()
+    lines += ["### Rotations: a fold between two curves", "",
+              "`fold_net`: two bowed curves across a flat strip (x ∈ [0, 4]); the pose folds the strip "
+              "between them (`fold`, an isometry), so the far curve turns rigidly. Between the curves: the "
+              "determinant of the interpolated per-face gradients (`face_gradients`) and the result's face "
+              "areas over rest; largest distance from the folded strip. No far field.", ""]
+    lines += fold_study()
+    return lines, summary
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the 200k mesh")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, no oracle, skip the 200k mesh")
     ap.add_argument("--timing-only", action="store_true",
                     help="skip the fidelity study; rewrite only the timing table")
     args = ap.parse_args(argv)
@@ -609,9 +763,9 @@ def main(argv=None) -> int:
             old = (RESULTS / "profile_mover.md").read_text().split("## Per-frame cost")[0]
             lines = old.rstrip("\n").split("\n") + [""]
         else:
-            lines += fidelity_section(mesh, net, landmarks)
+            lines += fidelity_section(mesh, landmarks, quick=args.quick)[0]
         smile = read_mesh(ICT / "mouthSmile_L.obj").points
-        timing.append(timing_row("ICT head, this net (mouthSmile_L pose)", mesh, net, repeat,
+        timing.append(timing_row("ICT head, dense net (mouthSmile_L pose)", mesh, net, repeat,
                                  net.points_on(smile)))
         # The face rig's own net on the same head (mouth opened along its seam).
         from rigs.face import build
@@ -631,27 +785,32 @@ def main(argv=None) -> int:
     except ImportError:
         pass
     lines += ["## Per-frame cost", "",
-              "`deform` = one frame (frames from the net, 9-column solve for F, 3-column solve for "
-              "positions); `solves 9+3` = the two bare triangular solves a frame needs, on the same "
-              "factor (`binding.factor.solve` of an (N, 9) and then of an (N, 3) right-hand side); ratio = deform / solves 9+3 (goal ≤ 1.5). `solve ×12` = one "
-              "(N, 12) solve, for reference: cheaper than 9+3, but a frame cannot use it, since its "
-              f"second solve needs the first's result. Medians of {3 * repeat} runs of each, alternating "
-              "call by call. Bind = `Binding(...)` (raster, closest points, Laplacian, factorization); "
-              "factor = refactorizing its matrix alone; precompute = `ProfileMover(..., binding=...)`; "
-              "frames = frame samples (`frame_density` = 1 per mean edge).", "",
-              "| mesh | points | samples | frames | bind (s) | factor (s) | precompute (s) | solve ×12 (ms) "
-              "| solves 9+3 (ms) | deform (ms) | ratio |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "`deform` = one frame with the defaults (frames from the net, the net's fit, rotations "
+              "and stretches, a 9-column solve for them, a 6-column solve for the positions and the far "
+              "field's harmonic part, the blend); `solves 9+3` = the two bare triangular solves the "
+              "mover without a far field needs, `solves 9+6` = the two a frame with one does, on the same "
+              "factor (`binding.factor.solve` of an (N, 9) and then an (N, 3) or (N, 6) right-hand side); "
+              "ratio = deform / solves (goal ≤ 1.5). 'before' = `reach=None, rotations=\"matrix\"` "
+              f"(the mover before this round). Medians of {3 * repeat} runs of each, alternating call by "
+              "call. Bind = `Binding(...)` (raster, closest points, Laplacian, factorization); factor = "
+              "refactorizing its matrix alone; precompute = `ProfileMover(..., binding=...)` (one more "
+              "solve, for the fit's weights); frames = frame samples (`frame_density` = 1 per mean edge).", "",
+              "| mesh | points | samples | frames | bind (s) | factor (s) | precompute (s) "
+              "| solves 9+3 (ms) | solves 9+6 (ms) | deform (ms) | ratio to 9+3 | ratio to 9+6 | before (ms) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in timing:
         lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['frames']} | {r['bind']:.3f} | "
-                     f"{r['factor']:.3f} | {r['pre']:.3f} | {1e3 * r['solve12']:.2f} | {1e3 * r['solve9_3']:.2f} | "
-                     f"{1e3 * r['deform']:.2f} | {r['ratio']:.2f} |")
+                     f"{r['factor']:.3f} | {r['pre']:.3f} | {1e3 * r['solve9_3']:.2f} | {1e3 * r['solve9_6']:.2f} | "
+                     f"{1e3 * r['deform']:.2f} | {r['ratio']:.2f} | {r['ratio6']:.2f} | {1e3 * r['plain']:.2f} |")
     steps = list(timing[0]["steps"]) if timing else []
     lines += ["", "Where a frame's time goes (ms, medians; each step timed in place in the order "
               "`deform` runs them, bare solves between rounds as above): frames and F = the frames "
-              "from the net and F − I per frame; κBᵀP F = the interpolation's right-hand side; face "
-              "means and face products = the position right-hand side `Σ_f L_f X̆_f F_fᵀ`; sample "
-              "terms = the posed samples and carried offsets.", "",
+              "from the net and F − I per frame; fit = the net's robust similarity; rotations split = "
+              "polar decomposition and log map per frame; κBᵀP = the interpolation's right-hand side; "
+              "face means + compose = per-face rotation and stretch recomposed; face products = the "
+              "position right-hand side `Σ_f L_f X̆_f (F_f − I)ᵀ`; sample terms = the posed samples and "
+              "carried offsets; far-field terms = the harmonic part's right-hand side; blend = into the "
+              "far field.", "",
               "| mesh | " + " | ".join(steps) + " | all but the solves |",
               "|---|" + "---:|" * (len(steps) + 1)]
     for r in timing:

@@ -121,6 +121,12 @@ CROSS_MODES = ("affine", "width")
 #: a rotation: interpolated as matrices, a turn shrinks what it turns).
 ROTATION_MODES = ("matrix", "log")
 
+#: The position solve: ``"mover"``, the Profile Mover's own (targets from the
+#: frames, samples as soft constraints, the far field blended in beyond the
+#: reach); ``"residual"``, harmonic displacement plus a gradient correction
+#: from the frames (see ``ProfileMover._solve_residual``).
+FORMS = ("mover", "residual")
+
 #: A corner between consecutive branches wider than this is treated as flat
 #: (a T-junction): its cross product is too short, or points into the surface.
 FLAT_CORNER = np.deg2rad(170.0)
@@ -577,6 +583,13 @@ class ProfileMover:
         between, where the position targets' ``F`` also fades into T's. The
         far field is exact for a similarity of the whole net and bounded for
         a local pose. ``None``: no far field (the mover everywhere).
+    form : {"mover", "residual"}
+        The position solve (``FORMS``). ``"residual"`` is harmonic
+        displacement (relative to the net's fit) plus a gradient correction
+        from the frames: on the ICT sculpts it wins the median on all three
+        nets of ``benchmarks/profile_mover.py`` but loses more single sculpts
+        to harmonic interpolation than ``"mover"`` (see ``BENCHMARKS.md``).
+        ``reach`` fades its targets and its correction as for ``"mover"``.
     rotations : {"log", "matrix"}
         How ``F`` is interpolated over the mesh (``ROTATION_MODES``):
         ``"log"`` (default) interpolates each sample's rotation (as a rotation
@@ -606,11 +619,13 @@ class ProfileMover:
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
                  density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
                  frame_density: float = 1.0, reach: tuple[float, float] | None = REACH,
-                 rotations: str = "log"):
+                 rotations: str = "log", form: str = "mover"):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if not (np.isfinite(frame_density) and frame_density > 0):
             raise CurvenetError(f"frame_density must be a positive number, got {frame_density!r}")
+        if form not in FORMS:
+            raise CurvenetError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
         if rotations not in ROTATION_MODES:
             raise CurvenetError(f"rotations must be one of {', '.join(ROTATION_MODES)}, got {rotations!r}")
         if reach is not None:
@@ -640,6 +655,7 @@ class ProfileMover:
         self.frame_density = float(frame_density)
         self.reach = reach
         self.rotations = rotations
+        self.form = form
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
@@ -675,7 +691,7 @@ class ProfileMover:
         b = self.binding
         self._fit_ok = False
         self._alpha = np.ones(self._face_mean.shape[0])
-        if self.reach is None and self.rotations == "matrix":
+        if self.reach is None and self.rotations == "matrix" and self.form == "mover":
             return
         samples = b.raster.samples
         radius = float(np.sqrt(((samples - samples.mean(axis=0)) ** 2).sum(axis=1).mean()))
@@ -865,6 +881,8 @@ class ProfileMover:
         """
         b = self.binding
         to_rhs, to_samples = ops
+        if self.form == "residual":
+            return self._solve_residual(C, Gt, to_rhs)
         A, c_rest, c_posed, gf = self._face_targets(C, Gt, to_rhs)
         rhs = self._face_rhs @ gf.reshape(-1, 3)
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
@@ -879,6 +897,52 @@ class ProfileMover:
         sol = b.factor.solve(far_field_rhs(rhs, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift))
         # The result blends into the far field T(X̆) + h (held points: β = 1).
         return blend_far_field(sol, self.rest_points, A, shift, self._beta)
+
+    def _solve_residual(self, C: np.ndarray, Gt: np.ndarray, to_rhs) -> np.ndarray:
+        """The residual form: harmonic displacement plus a gradient correction.
+
+        ``u_h = T(X̆) − X̆ + h`` is the net's fit T plus the harmonic
+        interpolation ``h`` of the displacement from it (the far field's);
+        the correction ``c`` solves ``A c = Σ_f L_f X̆_f (F_f − I)ᵀ − L u_h``,
+        which vanishes where the per-face targets are ``u_h``'s own gradients
+        (on faces with linear precision), so the result is harmonic wherever
+        the frames agree with it. Left free beyond the net, ``c`` still
+        carries a translation out (0.28 on the strip of
+        ``tests/test_mover_far_field.py``, against 7.1 for the mover without a
+        far field), so it fades out there by the far field's ``β``. ``h``
+        rides along the first solve (12 columns), ``c`` takes the second (3).
+        """
+        b = self.binding
+        A, c_rest, c_posed = self.similarity(C)
+        shift = c_posed - A @ c_rest
+        H = rotation_stretch(Gt, A) if self.rotations == "log" else Gt
+        first = np.empty((len(self.rest_points), 12))
+        first[:, :9] = to_rhs @ H
+        first[:, 9:] = far_field_rhs(first[:, :3], self._kBtS @ C, self._kBt_rest, self._kBt_one, A,
+                                     shift)[:, 3:]
+        sol = b.factor.solve(first)
+        g, h = sol[:, :9], sol[:, 9:]
+        gf = self._face_mean @ g
+        if self.rotations == "log":
+            gf = compose_rotation_stretch(gf, self._alpha, A)
+        else:
+            gf *= self._alpha[:, None]
+            gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        u = self.rest_points @ (A - np.eye(3)).T
+        u += shift
+        u += h
+        u[b.held] = 0.0
+        rhs = self._face_rhs @ gf.reshape(-1, 3)
+        rhs -= b.L @ u
+        rhs[b.held] = 0.0
+        c = b.factor.solve(rhs)
+        if self.reach is not None:
+            # Beyond the reach the result is the far field X̆ + u_h: the
+            # correction, left free there, would carry a translation out.
+            c *= self._beta[:, None]
+        u += c
+        u += self.rest_points
+        return u
 
     def _face_targets(self, C, Gt, to_rhs):
         """The net's fit and the position solve's per-face ``F − I`` (F', 9)."""
@@ -1023,7 +1087,7 @@ class ProfileMoverNode(Node):
         m = self.mover
         return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross,
                 "frame_density": m.frame_density, "reach": None if m.reach is None else list(m.reach),
-                "rotations": m.rotations}
+                "rotations": m.rotations, "form": m.form}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -1042,11 +1106,12 @@ class ProfileMoverNode(Node):
             reach = data.get("reach")
             reach = None if reach is None else tuple(float(v) for v in reach)
             rotations = str(data.get("rotations", "matrix"))
+            form = str(data.get("form", "mover"))
             shared = context.get("binding") if isinstance(context, Mapping) else None
             if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
                     and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
                 return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross,
-                                        frame_density=frame_density, reach=reach, rotations=rotations))
+                                        frame_density=frame_density, reach=reach, rotations=rotations, form=form))
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
-                                    frame_density=frame_density, reach=reach, rotations=rotations))
+                                    frame_density=frame_density, reach=reach, rotations=rotations, form=form))

@@ -111,3 +111,19 @@ def test_node_keeps_the_reach_and_old_files_load_without_far_field(twisted, tmp_
     assert back.reach == (0.2, 0.6)
     old = {k: v for k, v in data.items() if k != "reach"}
     assert ProfileMoverNode.from_json(old, {}, {"mesh": mesh}).mover.reach is None
+
+
+def test_residual_form_does_not_drift_and_keeps_similarity_exact(twisted):
+    mesh, net, C = twisted
+    mover = ProfileMover(mesh, net, form="residual")
+    far = mesh.points[:, 1] > 3.0
+    sample_move = np.linalg.norm(mover.binding.S @ (C - net.rest_positions), axis=1).max()
+    assert np.linalg.norm(mover.deform(C) - mesh.points, axis=1)[far].max() < 0.5 * sample_move
+    d = mesh.bounding_box_diagonal()
+    assert np.abs(mover.deform(net.rest_positions) - mesh.points).max() <= 1e-12 * d
+    A, t = random_similarity(seed=8, scale=1.2)
+    assert np.abs(mover.deform(net.rest_positions @ A.T + t) - (mesh.points @ A.T + t)).max() <= 1e-9 * d
+    data = ProfileMoverNode(mover).to_json({})
+    assert ProfileMoverNode.from_json(data, {}, {"mesh": mesh}).mover.form == "residual"
+    with pytest.raises(CurvenetError, match="form"):
+        ProfileMover(mesh, net, form="cut-cell")

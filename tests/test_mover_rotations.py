@@ -3,43 +3,17 @@
 import numpy as np
 import pytest
 
+from benchmarks.profile_mover import flat_strip, fold, fold_net
 from deformers.frame_kernels import compose_rotation_stretch, rotation_stretch
 from deformers.profile_mover import ProfileMover
-from facerig.curvenet import Curvenet
-from facerig.mesh import PolyMesh
 from tests.test_profile_mover import random_similarity
-
-
-def flat_strip(nx=80, ny=16, length=4.0, width=1.0):
-    xs, ys = np.meshgrid(np.linspace(0, length, nx + 1), np.linspace(-width / 2, width / 2, ny + 1))
-    P = np.stack([xs.ravel(), ys.ravel(), 0 * xs.ravel()], 1)
-    v = lambda i, j: j * (nx + 1) + i  # noqa: E731
-    f = [[v(i, j), v(i + 1, j), v(i + 1, j + 1), v(i, j + 1)] for j in range(ny) for i in range(nx)]
-    return PolyMesh(P, [4] * len(f), np.ravel(f))
-
-
-def fold(P, start=1.0, arc=2.0, angle=np.pi / 2):
-    """An isometric bend of the plane z = 0 about y: flat up to ``start``, a
-    circular arc of length ``arc`` turning by ``angle``, flat again."""
-    x, y, z = P.T
-    r = arc / angle
-    th = np.clip(x - start, 0, arc) / r
-    out = np.stack([start + r * np.sin(th) - z * np.sin(th) + np.minimum(x - start, 0), y,
-                    r * (1 - np.cos(th)) + z * np.cos(th)], 1)
-    beyond = np.maximum(x - start - arc, 0)
-    out[:, 0] += beyond * np.cos(angle)
-    out[:, 2] += beyond * np.sin(angle)
-    return out
 
 
 @pytest.fixture(scope="module")
 def folded():
     """Two bowed curves across a strip, the far one turned 90° by a fold between them."""
     mesh = flat_strip()
-    net = Curvenet(mesh)
-    ys = np.linspace(-0.4, 0.4, 5)
-    for k, x0 in enumerate((0.5, 3.5)):
-        net.add_curve(net.add_points(positions=np.c_[x0 + 0.6 * ys ** 2 - 0.05, ys, 0 * ys]), name=f"rung{k}")
+    net = fold_net(mesh)
     return mesh, net, fold(net.rest_positions)
 
 

@@ -84,14 +84,15 @@ def random_similarity(seed=3, scale=1.7):
     return scale * q, rng.normal(size=3)
 
 
-@pytest.fixture(scope="module", params=[("quad", "affine", "matrix"), ("tri", "affine", "matrix"),
-                                        ("quad", "width", "matrix"), ("quad", "affine", "log")],
+@pytest.fixture(scope="module", params=[("quad", "affine", "matrix", "mover"), ("tri", "affine", "matrix", "mover"),
+                                        ("quad", "width", "matrix", "mover"), ("quad", "affine", "log", "mover"),
+                                        ("tri", "affine", "log", "residual")],
                 ids=lambda p: "-".join(p))
 def grid(request):
-    kind, cross, rotations = request.param
+    kind, cross, rotations, form = request.param
     mesh, sigma = mirror_grid(kind=kind, extra_component=True)
     net = spider_net(mesh)
-    return mesh, sigma, net, ProfileMover(mesh, net, cross=cross, rotations=rotations)
+    return mesh, sigma, net, ProfileMover(mesh, net, cross=cross, rotations=rotations, form=form)
 
 
 def test_rest_in_rest_out(grid):
@@ -144,7 +145,8 @@ def test_deform_with_the_nets_own_gradients_is_deform(grid):
     if mover.rotations == "log":
         # Rotations are taken from the frames before they are interpolated to
         # the binding's samples: the same only when every sample is a frame.
-        mover = ProfileMover(mesh, net, binding=mover.binding, rotations="log", frame_density=mover.density)
+        mover = ProfileMover(mesh, net, binding=mover.binding, rotations="log", frame_density=mover.density,
+                             form=mover.form)
     assert np.abs(mover.deform_with(C, mover.gradients(C)) - mover.deform(C)).max() < 1e-12
 
 
