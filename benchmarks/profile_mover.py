@@ -540,6 +540,19 @@ def drift_study() -> list[str]:
     return lines + [""]
 
 
+def hinge_study() -> list[str]:
+    """The paper's Fig. 11 test (``tests/test_mover_hinge.py``): a strip with a
+    curve across it at x = 2, the curve beyond it turned 90° about it."""
+    from tests.test_mover_hinge import fold_errors
+    lines = ["| curve at x = 2 | form | far side: largest move | near side: largest distance from the turn |",
+             "|---|---|---:|---:|"]
+    for hinge in (False, True):
+        for form in ("mover", "residual"):
+            far, near = fold_errors(hinge, form)
+            lines.append(f"| {'hinge' if hinge else 'single-sided'} | {form} | {far:.2e} | {near:.2e} |")
+    return lines + [""]
+
+
 # ---------------------------------------------------------------------------
 # timing
 
@@ -697,8 +710,10 @@ blue: harmonic worse):
   mouthClose on every net (the lips press and roll: shear across the lip
   seam that single-sided frames cannot hold), and the cheek of mouthSmile_L
   on the sparse net, whose one loop between the lips and the anchor leaves a
-  wide gap the frames are interpolated across. The lip seam as a hinge (the
-  paper's two-sided form) is not built.
+  wide gap the frames are interpolated across. Hinge curves (below) are not
+  used by these nets: the face rig cuts the mouth open along its lip seam, so
+  the seam is already two boundary curves, and ICT's lip borders are not
+  edge loops the template follows.
 """
 
 
@@ -739,6 +754,12 @@ def fidelity_section(mesh: PolyMesh, landmarks: dict, quick: bool = False) -> tu
               "determinant of the interpolated per-face gradients (`face_gradients`) and the result's face "
               "areas over rest; largest distance from the folded strip. No far field.", ""]
     lines += fold_study()
+    lines += ["### Hinge curves: a fold along a curve", "",
+              "`tests/test_mover_hinge.py`: a flat strip x ∈ [0, 4] with three curves across it, at x = 1 and "
+              "x = 3 (bowed) and x = 2 (straight, on mesh vertices); the pose turns the x = 3 curve 90° about "
+              "the x = 2 line. The far side (x < 2) should stay flat and still, the near side turn rigidly. "
+              "No far field.", ""]
+    lines += hinge_study()
     return lines, summary
 
 

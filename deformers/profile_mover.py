@@ -68,8 +68,12 @@ and so returns the rest mesh to round-off, and held (unreached) components
 take displacement 0. Translation is fixed only by the κ term; with the rest
 offsets it returns rest for the rest pose, and a rotation, translation or
 uniform scale of the whole net moves the reached mesh the same way. This is
-the single-sided form: a curve is a soft handle, not a hinge (the paper's
-cut-cell form is a later step).
+the single-sided form: a curve is a soft handle. A hinge curve
+(``add_curve(..., hinge=True)``, along mesh edges) gives each of its sides
+its own gradients (:mod:`deformers.mover_hinge`: the interpolation of step 1
+runs on the mesh cut open along it, with one more factorization), so the
+surface folds along it without bowing; the paper's cut-cell form, which
+splits faces, is not built.
 
 Example
 -------
@@ -101,12 +105,15 @@ from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError
 from facerig.graph import Node, Port, context_mesh, loading, register_node
+from facerig.laplacian import assemble_laplacian, face_blocks
 from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
+from facerig.solver import SparseCholesky
 
 from .frame_kernels import (branch_frames, compose_rotation_stretch, frame_gradients, net_frames,
                             rotation_stretch)
 from .mover_far_field import FIT_ITERATIONS, blend_far_field, far_field_rhs, reach_weights, similarity_fit
+from .mover_hinge import cut_along, hinge_paths
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
@@ -140,6 +147,9 @@ REACH = (0.3, 0.7)
 #: mixes in (relative to the curve's own spread): enough to fix the roll
 #: about a straight curve, too little to bend a curved one's.
 ISO_NET_WEIGHT = 1e-2
+#: ... fading out as the group bends: gone once its second principal spread
+#: is this fraction of its first.
+ISO_STRAIGHT = 1e-2
 
 
 # ---------------------------------------------------------------------------
@@ -354,7 +364,8 @@ class _NetFrames:
         centroid drops out because ``Σ ȳ_i = 0``), so ``H = Wᵀ C`` with
         ``W = Sᵀ Ȳ`` fixed at bind time. A straight curve fixes no roll about
         itself: ``ISO_NET_WEIGHT`` of the whole net's matrix (scaled to the
-        group's size) is added, so the roll follows the net's.
+        group's size) is added, so the roll follows the net's, fading to none
+        as the group bends (``ISO_STRAIGHT``).
         """
         iso_curves = sorted({int(k) for k in raster.curve[self.iso]})
         parent = {k: k for k in iso_curves}
@@ -382,12 +393,16 @@ class _NetFrames:
         def moment(rows):
             y = raster.samples[rows] - raster.samples[rows].mean(axis=0)
             W = raster.S[rows].T @ y                                  # (P, 3)
-            return W, float((y * y).sum())
-        W_net, tr_net = moment(np.arange(raster.n_samples))
+            lam = np.linalg.eigvalsh(y.T @ y)[::-1]
+            return W, float((y * y).sum()), lam[1] / lam[0]
+        W_net, tr_net, _ = moment(np.arange(raster.n_samples))
         blocks = []
         for g in range(G):
-            W, tr = moment(self.iso[self.iso_group == g])
-            W = W + ISO_NET_WEIGHT * (tr / tr_net) * W_net
+            W, tr, flat = moment(self.iso[self.iso_group == g])
+            # Only a (nearly) straight group needs the net's roll; a bent one
+            # has its own, which the net's must not bias.
+            mix = ISO_NET_WEIGHT * max(0.0, 1.0 - flat / ISO_STRAIGHT)
+            W = W + mix * (tr / tr_net) * W_net
             # All samples on one line (the whole net straight): no rotation
             # can be read off; the group keeps the smallest turn of each tangent.
             sv = np.linalg.svd(W.T @ X, compute_uv=False)
@@ -676,6 +691,63 @@ class ProfileMover:
         self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
         self._set_fit(coarse)
+        self._hinge = self._set_hinge() if any(c.hinge for c in curvenet.curves) else None
+
+    def _set_hinge(self) -> dict:
+        """The gradient interpolation on the mesh cut open along the hinge curves
+        (:mod:`deformers.mover_hinge`): its own factorization, right-hand side
+        maps and face means; the hinges' own samples do not constrain it."""
+        mesh, b = self.mesh, self.binding
+        paths = hinge_paths(self.curvenet, mesh)
+        cut, copies, _ = cut_along(mesh, [p for _, p, _ in paths], [c for _, _, c in paths])
+        n2 = cut.n_points
+        # Each sample's barycentric columns, moved to the copies its face uses.
+        surf = b.surface
+        offs = mesh.face_offsets
+        cols = np.array(surf.vertices, dtype=np.int64)
+        for r, f in enumerate(surf.face):
+            orig = mesh.face_indices[offs[f]:offs[f + 1]]
+            new = cut.face_indices[offs[f]:offs[f + 1]]
+            if (orig != new).any():
+                cols[r] = [new[np.flatnonzero(orig == v)[0]] for v in cols[r]]
+        hinge_curves = [k for k, c in enumerate(self.curvenet.curves) if c.hinge]
+        keep = ~np.isin(b.raster.curve, hinge_curves)
+        rows = np.repeat(np.arange(len(cols)), cols.shape[1])
+        w = np.where(keep[:, None], surf.weights, 0.0).ravel()
+        B = sp.csr_matrix((w, (rows, cols.ravel())), shape=(len(cols), n2))
+        B.eliminate_zeros()
+        L = assemble_laplacian(face_blocks(cut), n2)
+        comps = cut.components
+        reached = np.zeros(comps.max() + 1, dtype=bool)
+        reached[comps[B.indices]] = True
+        held = ~reached[comps]
+        A = (L + b.kappa * (B.T @ B)).tocsr()
+        if held.any():
+            k = sp.diags((~held).astype(float))
+            A = (k @ A @ k + sp.diags(held.astype(float))).tocsr()
+        kBt = sp.csr_matrix(b.kappa * B.T)
+        corner = np.full(mesh.n_faces, -1)
+        corner[self._live_faces] = np.arange(len(self._live_faces))
+        slot = corner[mesh.corner_face]
+        ok = slot >= 0
+        mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face[ok]], (slot[ok], cut.face_indices[ok])),
+                             shape=(len(self._live_faces), n2))
+        return {"factor": SparseCholesky(A), "kBt": kBt, "frame_rhs": (kBt @ self._interp).tocsr(),
+                "sample_rhs": None, "mean": mean, "copies": copies}
+
+    def _interpolate(self, H: np.ndarray, to_rhs, frames: bool) -> np.ndarray:
+        """Per-face means of ``H`` (rows at the columns of ``to_rhs``) interpolated
+        over the mesh: on the mesh cut along the hinges, if the net has any."""
+        if self._hinge is None:
+            return self._face_mean @ self.binding.factor.solve(to_rhs @ H)
+        hg = self._hinge
+        if frames:
+            rhs_map = hg["frame_rhs"]
+        else:
+            if hg["sample_rhs"] is None:
+                hg["sample_rhs"] = hg["kBt"]
+            rhs_map = hg["sample_rhs"]
+        return hg["mean"] @ hg["factor"].solve(rhs_map @ H)
 
     def _set_fit(self, coarse: Raster) -> None:
         """Bind-time data of the net's similarity fit and the far field's blend weights.
@@ -916,13 +988,16 @@ class ProfileMover:
         A, c_rest, c_posed = self.similarity(C)
         shift = c_posed - A @ c_rest
         H = rotation_stretch(Gt, A) if self.rotations == "log" else Gt
-        first = np.empty((len(self.rest_points), 12))
-        first[:, :9] = to_rhs @ H
-        first[:, 9:] = far_field_rhs(first[:, :3], self._kBtS @ C, self._kBt_rest, self._kBt_one, A,
-                                     shift)[:, 3:]
-        sol = b.factor.solve(first)
-        g, h = sol[:, :9], sol[:, 9:]
-        gf = self._face_mean @ g
+        far = far_field_rhs(self._kBt_rest, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift)[:, 3:]
+        if self._hinge is None:
+            first = np.empty((len(self.rest_points), 12))
+            first[:, :9] = to_rhs @ H
+            first[:, 9:] = far
+            sol = b.factor.solve(first)
+            gf, h = self._face_mean @ sol[:, :9], sol[:, 9:]
+        else:
+            gf = self._interpolate(H, to_rhs, to_rhs is self._frame_ops[0])
+            h = b.factor.solve(np.ascontiguousarray(far))
         if self.rotations == "log":
             gf = compose_rotation_stretch(gf, self._alpha, A)
         else:
@@ -946,16 +1021,15 @@ class ProfileMover:
 
     def _face_targets(self, C, Gt, to_rhs):
         """The net's fit and the position solve's per-face ``F − I`` (F', 9)."""
-        b = self.binding
         A, c_rest, c_posed = self.similarity(C)
+        frames = to_rhs is self._frame_ops[0]
         if self.rotations == "log":
             # Rotation vectors and stretches relative to the fit, interpolated
             # apart and recomposed per face (faded to the fit's A away from the net).
-            g = b.factor.solve(to_rhs @ rotation_stretch(Gt, A))
-            gf = compose_rotation_stretch(self._face_mean @ g, self._alpha, A)
+            gf = compose_rotation_stretch(self._interpolate(rotation_stretch(Gt, A), to_rhs, frames),
+                                          self._alpha, A)
         else:
-            g = b.factor.solve(to_rhs @ Gt)
-            gf = self._face_mean @ g
+            gf = self._interpolate(Gt, to_rhs, frames)
             if self.reach is not None:
                 # Position targets fade from the frames' F to the fit's A away from the net.
                 gf *= self._alpha[:, None]

@@ -31,6 +31,8 @@ class Curve:
     name: str
     points: list[int]
     closed: bool = False
+    #: A hinge: the surface may fold along it (see ``deformers.profile_mover``).
+    hinge: bool = False
 
 
 class Curvenet:
@@ -233,7 +235,7 @@ class Curvenet:
         raise CurvenetError(
             f"no curve named '{name}'; curves: {', '.join(c.name for c in self._curves) or 'none'}")
 
-    def add_curve(self, point_ids, closed: bool = False, name: str | None = None) -> str:
+    def add_curve(self, point_ids, closed: bool = False, name: str | None = None, hinge: bool = False) -> str:
         """Add a curve through existing control points.
 
         Parameters
@@ -244,6 +246,10 @@ class Curvenet:
             Whether the curve closes back to its first point.
         name : str, optional
             Unique name; ``curveK`` by default.
+        hinge : bool
+            A curve the surface may fold along: the Profile Mover gives each
+            side of it its own gradients. Its points must sit on mesh
+            vertices (it follows the mesh's edges between them).
 
         Returns
         -------
@@ -266,7 +272,7 @@ class Curvenet:
         for a, b in zip(chain[:-1], chain[1:]):
             if a == b:
                 raise CurvenetError(f"curve '{name}' repeats point {a} consecutively (a zero-length segment)")
-        self._curves.append(Curve(name, ids, closed))
+        self._curves.append(Curve(name, ids, closed, bool(hinge)))
         self.structure_version += 1
         return name
 
@@ -455,8 +461,8 @@ class Curvenet:
             "mesh": {"n_points": self.mesh.n_points, "n_faces": self.mesh.n_faces},
             "points": [{"face": f, "vertices": list(v), "weights": list(w)}
                        for f, v, w in zip(self._face, self._vids, self._bary)],
-            "curves": [{"name": c.name, "points": list(c.points), "closed": c.closed}
-                       for c in self._curves],
+            "curves": [{"name": c.name, "points": list(c.points), "closed": c.closed,
+                        **({"hinge": True} if c.hinge else {})} for c in self._curves],
             "maps": {name: [vals.get(i) for i in range(self.n_points)]
                      for name, vals in self._maps.items()},
         }
@@ -519,7 +525,8 @@ class Curvenet:
             if not all(isinstance(x, int) and not isinstance(x, bool) for x in c["points"]):
                 raise bad(f"curves[{i}].points", "must be integers")
             try:
-                net.add_curve(c["points"], closed=bool(c.get("closed", False)), name=c.get("name"))
+                net.add_curve(c["points"], closed=bool(c.get("closed", False)), name=c.get("name"),
+                              hinge=bool(c.get("hinge", False)))
             except CurvenetError as e:
                 raise bad(f"curves[{i}]", str(e)) from None
         maps = data.get("maps", {})
