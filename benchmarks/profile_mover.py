@@ -567,6 +567,7 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
     """
     from deformers.frame_kernels import compose_rotation_stretch, rotation_stretch
     from deformers.mover_far_field import blend_far_field, far_field_rhs
+    from deformers.profile_mover import shifted_solve
     b = mover.binding
     to_rhs, to_samples = mover._frame_ops
     n = b.mesh.n_points
@@ -586,7 +587,7 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
         t.append(time.perf_counter())
         r = to_rhs @ H
         t.append(time.perf_counter())
-        g = b.factor.solve(r)
+        g = shifted_solve(b.factor, r, mover._a1)
         t.append(time.perf_counter())
         gf = compose_rotation_stretch(mover._face_mean @ g, mover._alpha, A)
         t.append(time.perf_counter())
@@ -598,7 +599,7 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
         shift = c_posed - A @ c_rest
         full = far_field_rhs(rhs, mover._kBtS @ C, mover._kBt_rest, mover._kBt_one, A, shift)
         t.append(time.perf_counter())
-        sol = b.factor.solve(full)
+        sol = shifted_solve(b.factor, full, mover._a1)
         t.append(time.perf_counter())
         blend_far_field(sol, mover.rest_points, A, shift, mover._beta)
         t.append(time.perf_counter())
@@ -811,13 +812,13 @@ def main(argv=None) -> int:
               "field's harmonic part, the blend); `solves 9+3` = the two bare triangular solves the "
               "mover without a far field needs, `solves 9+6` = the two a frame with one does, on the same "
               "factor (`binding.factor.solve` of an (N, 9) and then an (N, 3) or (N, 6) right-hand side); "
-              "ratio = deform / solves (goal ≤ 1.5). 'before' = `reach=None, rotations=\"matrix\"` "
-              f"(the mover before this round). Medians of {3 * repeat} runs of each, alternating call by "
+              "ratio = deform / solves (goal ≤ 1.5). 'plain' = `reach=None, rotations=\"matrix\"` "
+              f"(the mover's math before this round, with this round's solves). Medians of {3 * repeat} runs of each, alternating call by "
               "call. Bind = `Binding(...)` (raster, closest points, Laplacian, factorization); factor = "
               "refactorizing its matrix alone; precompute = `ProfileMover(..., binding=...)` (one more "
               "solve, for the fit's weights); frames = frame samples (`frame_density` = 1 per mean edge).", "",
               "| mesh | points | samples | frames | bind (s) | factor (s) | precompute (s) "
-              "| solves 9+3 (ms) | solves 9+6 (ms) | deform (ms) | ratio to 9+3 | ratio to 9+6 | before (ms) |",
+              "| solves 9+3 (ms) | solves 9+6 (ms) | deform (ms) | ratio to 9+3 | ratio to 9+6 | plain (ms) |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in timing:
         lines.append(f"| {r['label']} | {r['points']} | {r['samples']} | {r['frames']} | {r['bind']:.3f} | "

@@ -690,6 +690,7 @@ class ProfileMover:
         self._frame_ops = self._sample_operators(self._interp)
         self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
+        self._a1 = np.ascontiguousarray(binding.A @ np.ones(mesh.n_points))
         self._set_fit(coarse)
         self._hinge = self._set_hinge() if any(c.hinge for c in curvenet.curves) else None
 
@@ -732,14 +733,14 @@ class ProfileMover:
         ok = slot >= 0
         mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face[ok]], (slot[ok], cut.face_indices[ok])),
                              shape=(len(self._live_faces), n2))
-        return {"factor": SparseCholesky(A), "kBt": kBt, "frame_rhs": (kBt @ self._interp).tocsr(),
+        return {"factor": SparseCholesky(A), "a1": np.ascontiguousarray(A @ np.ones(n2)), "kBt": kBt, "frame_rhs": (kBt @ self._interp).tocsr(),
                 "sample_rhs": None, "mean": mean, "copies": copies}
 
     def _interpolate(self, H: np.ndarray, to_rhs, frames: bool) -> np.ndarray:
         """Per-face means of ``H`` (rows at the columns of ``to_rhs``) interpolated
         over the mesh: on the mesh cut along the hinges, if the net has any."""
         if self._hinge is None:
-            return self._face_mean @ self.binding.factor.solve(to_rhs @ H)
+            return self._face_mean @ shifted_solve(self.binding.factor, to_rhs @ H, self._a1)
         hg = self._hinge
         if frames:
             rhs_map = hg["frame_rhs"]
@@ -747,7 +748,7 @@ class ProfileMover:
             if hg["sample_rhs"] is None:
                 hg["sample_rhs"] = hg["kBt"]
             rhs_map = hg["sample_rhs"]
-        return hg["mean"] @ hg["factor"].solve(rhs_map @ H)
+        return hg["mean"] @ shifted_solve(hg["factor"], rhs_map @ H, hg["a1"])
 
     def _set_fit(self, coarse: Raster) -> None:
         """Bind-time data of the net's similarity fit and the far field's blend weights.
@@ -960,13 +961,14 @@ class ProfileMover:
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
         rhs -= self._kBt_rest
         if self.reach is None:
-            x = b.factor.solve(rhs)
+            x = shifted_solve(b.factor, rhs, self._a1)
             x += self.rest_points
             return x
         # The same solve interpolates the net's displacement from the fit
         # T(y) = A (y − c̆) + c: κBᵀ(S C − T(S C̆)).
         shift = c_posed - A @ c_rest
-        sol = b.factor.solve(far_field_rhs(rhs, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift))
+        sol = shifted_solve(b.factor, far_field_rhs(rhs, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift),
+                            self._a1)
         # The result blends into the far field T(X̆) + h (held points: β = 1).
         return blend_far_field(sol, self.rest_points, A, shift, self._beta)
 
@@ -993,11 +995,11 @@ class ProfileMover:
             first = np.empty((len(self.rest_points), 12))
             first[:, :9] = to_rhs @ H
             first[:, 9:] = far
-            sol = b.factor.solve(first)
+            sol = shifted_solve(b.factor, first, self._a1)
             gf, h = self._face_mean @ sol[:, :9], sol[:, 9:]
         else:
             gf = self._interpolate(H, to_rhs, to_rhs is self._frame_ops[0])
-            h = b.factor.solve(np.ascontiguousarray(far))
+            h = shifted_solve(b.factor, np.ascontiguousarray(far), self._a1)
         if self.rotations == "log":
             gf = compose_rotation_stretch(gf, self._alpha, A)
         else:
@@ -1010,7 +1012,7 @@ class ProfileMover:
         rhs = self._face_rhs @ gf.reshape(-1, 3)
         rhs -= b.L @ u
         rhs[b.held] = 0.0
-        c = b.factor.solve(rhs)
+        c = shifted_solve(b.factor, rhs, self._a1)
         if self.reach is not None:
             # Beyond the reach the result is the far field X̆ + u_h: the
             # correction, left free there, would carry a translation out.
@@ -1090,6 +1092,39 @@ class ProfileMover:
         if not self._fit_ok:
             return np.eye(3), np.zeros(3), np.zeros(3)
         return similarity_fit(self._fit_rest, self._fit_S @ C, self._fit_weights, FIT_ITERATIONS)
+
+
+def shifted_solve(factor: SparseCholesky, rhs: np.ndarray, a1: np.ndarray) -> np.ndarray:
+    """``A⁻¹ rhs`` as ``A⁻¹(rhs + A𝟙) − 𝟙``, ``a1 = A𝟙``, column by column.
+
+    The same solution, but a right-hand side that is zero on most rows (the
+    mover's: nonzero only next to the curves) drives the triangular solves
+    through subnormal numbers, which the CPU handles in microcode: on the
+    ICT head such a 9-column solve took 4.1 ms against 2.2 ms for a full one.
+    Shifted, every intermediate stays of order one; the solution loses
+    nothing beyond an ulp of 1 (2e-16).
+
+    Parameters
+    ----------
+    factor : SparseCholesky
+    rhs : (N, k) array
+    a1 : (N,) array
+        ``A @ ones``.
+
+    Returns
+    -------
+    (N, k) array
+
+    Examples
+    --------
+    >>> A = sp.csr_matrix(np.array([[2.0, -1.0], [-1.0, 2.0]]))
+    >>> shifted_solve(SparseCholesky(A), np.array([[1.0], [1.0]]), A @ np.ones(2)).round(12).tolist()
+    [[1.0], [1.0]]
+    """
+    b = rhs + a1[:, None]
+    x = factor.solve(b)
+    x -= 1.0
+    return x
 
 
 def _arc_interpolation(net: Curvenet, fine: Raster, coarse: Raster) -> sp.csr_matrix:
