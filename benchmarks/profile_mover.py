@@ -350,9 +350,9 @@ def _methods(mesh: PolyMesh, net: Curvenet, binding: Binding, oracle: bool):
     movers = {
         "mover": ProfileMover(mesh, net, binding=binding),
         "no far field": ProfileMover(mesh, net, binding=binding, reach=None),
-        "matrix F": ProfileMover(mesh, net, binding=binding, rotations="matrix"),
+        "log rotations": ProfileMover(mesh, net, binding=binding, rotations="log"),
         "neither (before)": ProfileMover(mesh, net, binding=binding, reach=None, rotations="matrix"),
-        "residual": ProfileMover(mesh, net, binding=binding, form="residual"),
+        "residual": ProfileMover(mesh, net, binding=binding, form="residual", rotations="log"),
     }
     rest_c = net.rest_positions
     out = {"harmonic": lambda posed, sculpt: mesh.points + binding.solve(binding.S @ (posed - rest_c))}
@@ -561,8 +561,8 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
     """Median ms of each step of ``deform``, timed in place in the order a frame runs them.
 
     Re-traces ``ProfileMover._solve`` step by step (private attributes: this
-    is a measurement of its internals; default settings: far field, log
-    rotations); the bare solves run between rounds, as in
+    is a measurement of its internals; the mover's far field on, either
+    rotation mode); the bare solves run between rounds, as in
     :func:`timing_row`, so caches are alike.
     """
     from deformers.frame_kernels import compose_rotation_stretch, rotation_stretch
@@ -575,6 +575,7 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
     steps = ("frames and F", "fit", "rotations split", "κBᵀP", "solve (N, 9)", "face means + compose",
              "face products", "sample terms", "far-field terms", "solve (N, 6)", "blend")
     rows = []
+    log = mover.rotations == "log"
     for _ in range(3 * repeat):
         b.factor.solve(rhs9)
         b.factor.solve(rhs6)
@@ -583,13 +584,18 @@ def frame_breakdown(mover: ProfileMover, C: np.ndarray, repeat: int) -> dict[str
         t.append(time.perf_counter())
         A, c_rest, c_posed = mover.similarity(C)
         t.append(time.perf_counter())
-        H = rotation_stretch(Gt, A)
+        H = rotation_stretch(Gt, A) if log else Gt
         t.append(time.perf_counter())
         r = to_rhs @ H
         t.append(time.perf_counter())
         g = shifted_solve(b.factor, r, mover._a1)
         t.append(time.perf_counter())
-        gf = compose_rotation_stretch(mover._face_mean @ g, mover._alpha, A)
+        if log:
+            gf = compose_rotation_stretch(mover._face_mean @ g, mover._alpha, A)
+        else:
+            gf = mover._face_mean @ g
+            gf *= mover._alpha[:, None]
+            gf += np.outer(1.0 - mover._alpha, (A - np.eye(3)).T.ravel())
         t.append(time.perf_counter())
         rhs = mover._face_rhs @ gf.reshape(-1, 3)
         t.append(time.perf_counter())
@@ -660,9 +666,9 @@ def net_table(label: str, mesh: PolyMesh, net: Curvenet, picture_name: str, with
     """The fidelity table of one net, its medians and its loss picture."""
     binding, rows, shapes = fidelity(mesh, net, with_oracle)
     kinds = net.point_kinds()
-    keys = ["harmonic", "mover", "no far field", "matrix F", "neither (before)", "residual"]
+    keys = ["harmonic", "mover", "log rotations", "no far field", "neither (before)", "residual"]
     keys += ["oracle F"] if with_oracle else []
-    lines = [f"#### {label}", "",
+    lines = [f"### {label}", "",
              f"{net.n_points} control points ({kinds.count('intersection')} intersections), "
              f"{len(net.curves)} curves ({', '.join(c.name for c in net.curves[:12])}"
              f"{', …' if len(net.curves) > 12 else ''}), {binding.raster.n_samples} samples.", "",
@@ -680,10 +686,10 @@ def net_table(label: str, mesh: PolyMesh, net: Curvenet, picture_name: str, with
               + (f" ({', '.join(wins)})" if wins else "") + f" and {'wins' if med['mover'] < med['harmonic'] else 'loses'}"
               f" the median ({med['mover']:.3f} against {med['harmonic']:.3f}).", ""]
     loss_picture(mesh, shapes, list(shapes), RESULTS / picture_name, title=label)
-    lines += [f"![{label}: where each loses](benchmarks/results/{picture_name})", ""]
+    lines += [f"![{label}: where each loses]({picture_name})", ""]
     if front_picture:
         picture(mesh, net, shapes, RESULTS / front_picture)
-        lines += [f"![{label}: errors from the front](benchmarks/results/{front_picture})", ""]
+        lines += [f"![{label}: errors from the front]({front_picture})", ""]
     return lines, {"median": med, "rows": rows}
 
 
@@ -695,18 +701,20 @@ blue: harmonic worse):
   net mouthSmile_L moves the side of the head and the error is 0.50. The far
   field (`reach`, in net radii) blends the result into the net's robust
   best-fit similarity plus harmonic interpolation of the displacement from it.
-  It costs jawOpen on the face rig's net (0.156 without, 0.202 with): that
-  net's anchor loop moves with the jaw, and the far field follows it.
-- **Rotations.** Interpolated as rotation vectors and stretches ('mover'
-  against 'matrix F') the jaw and lip turns do not shrink: mouthClose, the
-  sculpt with the most lip roll, gains most on every net.
-- **Residual form** (`form="residual"`: harmonic displacement relative to
-  the net's fit plus a gradient correction, which vanishes where the frames
-  agree with the harmonic gradients). It wins the median on all three nets,
-  by 0.002–0.014, and is the better of the two on mouthClose everywhere and
-  on mouthSmile_L on the sparse net; it loses mouthFunnel on the face rig's
-  net to harmonic, which the mover wins. The mover stays the default (more
-  sculpts won against harmonic), the residual form is an option.
+  It costs jawOpen on the face rig's net: that net's anchor loop moves with
+  the jaw, and the far field follows it.
+- **Rotations.** Interpolated as rotation vectors and stretches ('log
+  rotations' against 'mover') the jaw and lip turns do not shrink: mouthClose,
+  the sculpt with the most lip roll, gains most on every net, and the median
+  improves on all three. It is not the default: with the face rig's contact
+  and untangle nodes as they are, `frown` then leaves two crossing skin faces
+  at ICT's mouth corners (`tests/test_face_rig.py`).
+- **Residual form** (`form="residual"`, here with log rotations: harmonic
+  displacement relative to the net's fit plus a gradient correction, which
+  vanishes where the frames agree with the harmonic gradients). Against log
+  rotations in the mover's own form it wins the median on all three nets,
+  by 0.002–0.014, and mouthClose everywhere; it loses mouthFunnel on the face
+  rig's net to harmonic. An option, not the default.
 - **Where the mover still loses**: inside the mouth and on the lips of
   mouthClose on every net (the lips press and roll: shear across the lip
   seam that single-sided frames cannot hold), and the cheek of mouthSmile_L
@@ -729,15 +737,15 @@ def fidelity_section(mesh: PolyMesh, landmarks: dict, quick: bool = False) -> tu
             ("Dense net (`ict_mouth_net`: seam, mouth bag, 3 loops, 3 far loops, anchor, 12 spokes)", mesh,
              ict_mouth_net(mesh, landmarks), "profile_mover_dense_loss.png", not quick, None))
     lines = [
-        "### Fidelity on the ICT-FaceKit sculpts", "",
+        "## Fidelity on the ICT-FaceKit sculpts", "",
         "Each sculpt poses the net (`net.points_on(sculpt)`). Error = |reconstruction − sculpt| over the "
         "face points the sculpt moves (> 5 % of its largest displacement), divided by the sculpt's mean "
         "displacement there; mean / p95 per sculpt, and the median over the four sculpts of each. "
         "harmonic = `binding.solve(S @ (posed − rest))` added to rest, same net and factor. mover = "
-        "`ProfileMover(mesh, net)` with its defaults (far field `reach=(0.3, 0.7)`, `rotations=\"log\"`); "
-        "'no far field' = `reach=None`; 'matrix F' = `rotations=\"matrix\"`; 'neither (before)' = both "
-        "off, the mover before this round; residual = `form=\"residual\"` (harmonic displacement plus a "
-        "gradient correction from the frames); oracle F = the same solves fed the "
+        "`ProfileMover(mesh, net)` with its defaults (far field `reach=(0.3, 0.7)`, "
+        "`rotations=\"matrix\"`); 'log rotations' = `rotations=\"log\"`; 'no far field' = `reach=None`; "
+        "'neither (before)' = no far field, matrix rotations: the mover before this round; residual = `form=\"residual\", rotations=\"log\"` (harmonic "
+        "displacement plus a gradient correction from the frames); oracle F = the same solves fed the "
         "sculpt's own gradients at the samples (`deform_with`). 'still' = mean motion of the face points "
         "the sculpt leaves (≤ 5 %), same units.", ""]
     summary = {}
@@ -745,17 +753,17 @@ def fidelity_section(mesh: PolyMesh, landmarks: dict, quick: bool = False) -> tu
         part, summary[label] = net_table(label, m, net, pic, oracle, front)
         lines += part
         print("\n".join(part[-8:]), flush=True)
-    lines += [LOSSES, "", "### The far field on a strip", "",
+    lines += [LOSSES, "", "## The far field on a strip", "",
               "A long strip (`tests/test_mover_far_field.py`: x ∈ [−1, 1], y ∈ [−1, 7]) with a spider net "
               "near one end; the pose turns the inner loop 0.35 rad and lifts it, the outer loop stays:", ""]
     lines += drift_study()
-    lines += ["### Rotations: a fold between two curves", "",
+    lines += ["## Rotations: a fold between two curves", "",
               "`fold_net`: two bowed curves across a flat strip (x ∈ [0, 4]); the pose folds the strip "
               "between them (`fold`, an isometry), so the far curve turns rigidly. Between the curves: the "
               "determinant of the interpolated per-face gradients (`face_gradients`) and the result's face "
               "areas over rest; largest distance from the folded strip. No far field.", ""]
     lines += fold_study()
-    lines += ["### Hinge curves: a fold along a curve", "",
+    lines += ["## Hinge curves: a fold along a curve", "",
               "`tests/test_mover_hinge.py`: a flat strip x ∈ [0, 4] with three curves across it, at x = 1 and "
               "x = 3 (bowed) and x = 2 (straight, on mesh vertices); the pose turns the x = 3 curve 90° about "
               "the x = 2 line. The far side (x < 2) should stay flat and still, the near side turn rigidly. "
@@ -807,8 +815,8 @@ def main(argv=None) -> int:
     except ImportError:
         pass
     lines += ["## Per-frame cost", "",
-              "`deform` = one frame with the defaults (frames from the net, the net's fit, rotations "
-              "and stretches, a 9-column solve for them, a 6-column solve for the positions and the far "
+              "`deform` = one frame with the defaults (frames from the net, the net's fit, "
+              "a 9-column solve for F, a 6-column solve for the positions and the far "
               "field's harmonic part, the blend); `solves 9+3` = the two bare triangular solves the "
               "mover without a far field needs, `solves 9+6` = the two a frame with one does, on the same "
               "factor (`binding.factor.solve` of an (N, 9) and then an (N, 3) or (N, 6) right-hand side); "
@@ -828,8 +836,8 @@ def main(argv=None) -> int:
     lines += ["", "Where a frame's time goes (ms, medians; each step timed in place in the order "
               "`deform` runs them, bare solves between rounds as above): frames and F = the frames "
               "from the net and F − I per frame; fit = the net's robust similarity; rotations split = "
-              "polar decomposition and log map per frame; κBᵀP = the interpolation's right-hand side; "
-              "face means + compose = per-face rotation and stretch recomposed; face products = the "
+              "polar decomposition and log map per frame (`rotations=\"log\"` only; 0 here); κBᵀP = the interpolation's right-hand side; "
+              "face means + compose = per-face means (and their fade into the fit); face products = the "
               "position right-hand side `Σ_f L_f X̆_f (F_f − I)ᵀ`; sample terms = the posed samples and "
               "carried offsets; far-field terms = the harmonic part's right-hand side; blend = into the "
               "far field.", "",

@@ -48,9 +48,9 @@ on the direction a curve runs (mirror-symmetric input gives mirror-symmetric
 output). Then, with the binding's one factorization of ``L + κBᵀB``:
 
 1. ``F`` (9 numbers a sample) is interpolated over the mesh: by default as
-   the rotation vector of its polar rotation (relative to the net's robust
-   best-fit similarity) and its symmetric stretch (``rotations="log"``), or
-   as ``F − I`` (``"matrix"``);
+   ``F − I`` (``rotations="matrix"``), or as the rotation vector of its polar
+   rotation (relative to the net's robust best-fit similarity) and its
+   symmetric stretch (``"log"``);
 2. averaged per face and recomposed to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
 3. positions minimise ``Σ_f (x_f − y_f)ᵀ L_f (x_f − y_f) + κ‖Bx − p‖²`` with
    ``p_i = q_i − F_i(q̆_i − p̆_i)``, the sample's rest offset from its
@@ -605,13 +605,17 @@ class ProfileMover:
         nets of ``benchmarks/profile_mover.py`` but loses more single sculpts
         to harmonic interpolation than ``"mover"`` (see ``BENCHMARKS.md``).
         ``reach`` fades its targets and its correction as for ``"mover"``.
-    rotations : {"log", "matrix"}
+    rotations : {"matrix", "log"}
         How ``F`` is interpolated over the mesh (``ROTATION_MODES``):
-        ``"log"`` (default) interpolates each sample's rotation (as a rotation
-        vector relative to the net's fit) and stretch apart and recomposes
-        them per face; ``"matrix"`` the nine entries, which shrink where
+        ``"matrix"`` (default) the nine entries, which shrink where
         neighbouring curves turn apart (a 90° fold between two curves: the
-        interpolated ``det F`` falls to 0.72; with ``"log"`` it stays 1).
+        interpolated ``det F`` falls to 0.72); ``"log"`` each sample's
+        rotation (as a rotation vector relative to the net's fit) and stretch
+        apart, recomposed per face (``det F`` stays 1). ``"log"`` is the more
+        faithful on the ICT sculpts (``BENCHMARKS.md``), but with the face
+        rig's contact and untangle nodes as they are it leaves two crossing
+        skin faces at the ICT mouth corners in the ``frown`` expression, so
+        it is not the default yet.
 
     Attributes
     ----------
@@ -634,7 +638,7 @@ class ProfileMover:
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
                  density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
                  frame_density: float = 1.0, reach: tuple[float, float] | None = REACH,
-                 rotations: str = "log", form: str = "mover"):
+                 rotations: str = "matrix", form: str = "mover"):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if not (np.isfinite(frame_density) and frame_density > 0):
