@@ -18,8 +18,13 @@ a width ``w``:
   ``θ = atan2((Ωn₁)·(n_k × t_k), (Ωn₁)·n_k)``, is spread by rest arc length;
   the width is interpolated linearly; a span with one intersection is
   transported from it without correction;
-- a curve with no intersection uses the smallest rotation ``t̆ → t`` times
-  ``l / l̆`` (no roll about the curve can be read off a lone curve).
+- a curve with no intersection (or a chain of them joined end to end) gets
+  the best-fit rotation ``R`` (Kabsch) of its samples from rest to pose, then
+  the smallest turn ``R t̆ → t`` of each tangent, times ``l / l̆``. The fit
+  mixes in a little of the whole net's (``ISO_NET_WEIGHT``), which fixes the
+  roll about a straight curve. The smallest turn ``t̆ → t`` alone is not
+  equivariant: under a rotation Q of the whole net it gives Q only when Q's
+  axis is perpendicular to ``t̆``, so a turned face rig deformed its head.
 
 With ``B = [t, n×t, n]`` and ``S = diag(l, w, √(lw))`` each sample's
 deformation gradient is ``F = (B S)(B̆ S̆)⁻¹`` — ``cross="width"``, the paper.
@@ -42,11 +47,20 @@ the mean of their normals and cross images, so the result does not depend
 on the direction a curve runs (mirror-symmetric input gives mirror-symmetric
 output). Then, with the binding's one factorization of ``L + κBᵀB``:
 
-1. ``F − I`` (9 numbers a sample) is interpolated over the mesh;
-2. averaged per face to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
+1. ``F`` (9 numbers a sample) is interpolated over the mesh: by default as
+   ``F − I`` (``rotations="matrix"``), or as the rotation vector of its polar
+   rotation (relative to the net's robust best-fit similarity) and its
+   symmetric stretch (``"log"``);
+2. averaged per face and recomposed to ``F_f``; targets ``y_f = X̆_f F_fᵀ``;
 3. positions minimise ``Σ_f (x_f − y_f)ᵀ L_f (x_f − y_f) + κ‖Bx − p‖²`` with
    ``p_i = q_i − F_i(q̆_i − p̆_i)``, the sample's rest offset from its
    closest surface point carried along.
+
+Beyond a reach of the net (``reach``, in net radii) the result blends into a
+far field: the net's best-fit similarity plus the harmonic interpolation of
+the net's displacement from it (:mod:`deformers.mover_far_field`); without
+it, the outer curves' gradients integrate into drift across the rest of
+the mesh.
 
 Both solves are written for the displacement from rest (``F − I``,
 ``x − X̆``): the same system, but the rest pose gives a zero right-hand side
@@ -54,8 +68,12 @@ and so returns the rest mesh to round-off, and held (unreached) components
 take displacement 0. Translation is fixed only by the κ term; with the rest
 offsets it returns rest for the rest pose, and a rotation, translation or
 uniform scale of the whole net moves the reached mesh the same way. This is
-the single-sided form: a curve is a soft handle, not a hinge (the paper's
-cut-cell form is a later step).
+the single-sided form: a curve is a soft handle. A hinge curve
+(``add_curve(..., hinge=True)``, along mesh edges) gives each of its sides
+its own gradients (:mod:`deformers.mover_hinge`: the interpolation of step 1
+runs on the mesh cut open along it, with one more factorization), so the
+surface folds along it without bowing; the paper's cut-cell form, which
+splits faces, is not built.
 
 Example
 -------
@@ -81,15 +99,21 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError
 from facerig.graph import Node, Port, context_mesh, loading, register_node
+from facerig.laplacian import assemble_laplacian, face_blocks
 from facerig.mesh import PolyMesh, cross_rows
 from facerig.raster import Raster, curve_splines, rasterize
+from facerig.solver import SparseCholesky
 
-from .frame_kernels import branch_frames, frame_gradients, net_frames
+from .frame_kernels import (branch_frames, compose_rotation_stretch, frame_gradients, net_frames,
+                            rotation_stretch)
+from .mover_far_field import FIT_ITERATIONS, blend_far_field, far_field_rhs, reach_weights, similarity_fit
+from .mover_hinge import cut_along, hinge_paths
 
 #: How a sample's cross direction ``n̆ × t̆`` is mapped: ``"width"`` is the
 #: paper's orthogonal frame scaled by the width ratio ``w / w̆``; ``"affine"``
@@ -97,11 +121,35 @@ from .frame_kernels import branch_frames, frame_gradients, net_frames
 #: and normal), keeping shear, and interpolates that image along the curve.
 CROSS_MODES = ("affine", "width")
 
+#: How gradients are interpolated over the mesh: ``"matrix"``, the nine
+#: entries of ``F`` as they are; ``"log"``, the rotation vector (relative to
+#: the net's best-fit similarity) and the symmetric stretch of each ``F``'s
+#: polar decomposition, recomposed per face (an average of rotations is not
+#: a rotation: interpolated as matrices, a turn shrinks what it turns).
+ROTATION_MODES = ("matrix", "log")
+
+#: The position solve: ``"mover"``, the Profile Mover's own (targets from the
+#: frames, samples as soft constraints, the far field blended in beyond the
+#: reach); ``"residual"``, harmonic displacement plus a gradient correction
+#: from the frames (see ``ProfileMover._solve_residual``).
+FORMS = ("mover", "residual")
+
 #: A corner between consecutive branches wider than this is treated as flat
 #: (a T-junction): its cross product is too short, or points into the surface.
 FLAT_CORNER = np.deg2rad(170.0)
 #: ... and one narrower than this as degenerate (curves leaving together).
 SHARP_CORNER = np.deg2rad(10.0)
+#: Default far-field reach, in net radii (the RMS distance of the net's
+#: samples from their centroid): the Profile Mover's own result within the
+#: first, the far field beyond the second (see ``ProfileMover``).
+REACH = (0.3, 0.7)
+#: How much of the whole net's best-fit rotation an isolated curve's fit
+#: mixes in (relative to the curve's own spread): enough to fix the roll
+#: about a straight curve, too little to bend a curved one's.
+ISO_NET_WEIGHT = 1e-2
+#: ... fading out as the group bends: gone once its second principal spread
+#: is this fraction of its first.
+ISO_STRAIGHT = 1e-2
 
 
 # ---------------------------------------------------------------------------
@@ -258,6 +306,7 @@ class _NetFrames:
                 frac.append(f)
                 span_count += 1
         self.iso = np.concatenate(iso) if iso else np.zeros(0, dtype=np.int64)
+        self._set_iso_fit(net, raster)
         order = np.concatenate(pos_order) if pos_order else np.zeros(0, dtype=np.int64)
         span = np.concatenate(pos_span) if pos_span else np.zeros(0, dtype=np.int64)
         self.order = order
@@ -305,6 +354,83 @@ class _NetFrames:
         if bad.any():
             k = int(raster.curve[self.framed[np.flatnonzero(bad)[0]]])
             raise CurvenetError(f"curve '{net.curves[k].name}': its intersections give it no normal at rest")
+
+    def _set_iso_fit(self, net: Curvenet, raster: Raster) -> None:
+        """Linear maps from control points to the cross-covariances a best-fit
+        rotation of each group of isolated curves needs (see :meth:`iso_rotations`).
+
+        A group is a set of isolated curves joined end to end. Its matrix is
+        ``H = Σ ȳ_i x_iᵀ`` over its samples (``ȳ`` rest, centred; the posed
+        centroid drops out because ``Σ ȳ_i = 0``), so ``H = Wᵀ C`` with
+        ``W = Sᵀ Ȳ`` fixed at bind time. A straight curve fixes no roll about
+        itself: ``ISO_NET_WEIGHT`` of the whole net's matrix (scaled to the
+        group's size) is added, so the roll follows the net's, fading to none
+        as the group bends (``ISO_STRAIGHT``).
+        """
+        iso_curves = sorted({int(k) for k in raster.curve[self.iso]})
+        parent = {k: k for k in iso_curves}
+
+        def root(k):
+            while parent[k] != k:
+                k = parent[k]
+            return k
+        owner: dict[int, int] = {}
+        for k in iso_curves:
+            for p in net.curves[k].points:
+                if p in owner:
+                    parent[root(k)] = root(owner[p])
+                owner.setdefault(p, k)
+        groups = sorted({root(k) for k in iso_curves})
+        gid = {g: i for i, g in enumerate(groups)}
+        self.iso_group = np.array([gid[root(int(k))] for k in raster.curve[self.iso]], dtype=np.int64)
+        G, P = len(groups), net.n_points
+        self.iso_fit = sp.csr_matrix((3 * G, P))
+        self.iso_fitted = np.zeros(G, dtype=bool)
+        if not G:
+            return
+        X = net.rest_positions
+
+        def moment(rows):
+            y = raster.samples[rows] - raster.samples[rows].mean(axis=0)
+            W = raster.S[rows].T @ y                                  # (P, 3)
+            lam = np.linalg.eigvalsh(y.T @ y)[::-1]
+            return W, float((y * y).sum()), lam[1] / lam[0]
+        W_net, tr_net, _ = moment(np.arange(raster.n_samples))
+        blocks = []
+        for g in range(G):
+            W, tr, flat = moment(self.iso[self.iso_group == g])
+            # Only a (nearly) straight group needs the net's roll; a bent one
+            # has its own, which the net's must not bias.
+            mix = ISO_NET_WEIGHT * max(0.0, 1.0 - flat / ISO_STRAIGHT)
+            W = W + mix * (tr / tr_net) * W_net
+            # All samples on one line (the whole net straight): no rotation
+            # can be read off; the group keeps the smallest turn of each tangent.
+            sv = np.linalg.svd(W.T @ X, compute_uv=False)
+            self.iso_fitted[g] = sv[1] > 1e-9 * sv[0]
+            blocks.append(sp.csr_matrix(W.T))
+        self.iso_fit = sp.vstack(blocks).tocsr()
+
+    def iso_rotations(self, C: np.ndarray) -> np.ndarray:
+        """Best-fit rotation (Kabsch) from rest to ``C`` of each isolated sample's group.
+
+        Returns
+        -------
+        (I, 3, 3) array
+            One rotation per isolated sample (the identity where nothing can
+            be fitted). Under a rotation Q of the whole net each becomes Q R:
+            the smallest turn ``t̆ → t`` alone does not (it is ``Q`` only about
+            axes perpendicular to ``t̆``).
+        """
+        n = len(self.iso)
+        if not n:
+            return np.zeros((0, 3, 3))
+        H = (self.iso_fit @ C).reshape(-1, 3, 3)                       # rows: rest, columns: posed
+        U, _, Vt = np.linalg.svd(H)
+        V = Vt.transpose(0, 2, 1)
+        d = np.sign(np.linalg.det(V @ U.transpose(0, 2, 1)))
+        R = (V * np.stack([np.ones_like(d), np.ones_like(d), d], -1)[:, None, :]) @ U.transpose(0, 2, 1)
+        R[~self.iso_fitted] = np.eye(3)
+        return np.ascontiguousarray(R[self.iso_group])
 
     @staticmethod
     def _branch_rows(net, kinds, splines, raster, curve_arc):
@@ -461,6 +587,35 @@ class ProfileMover:
         are smooth along a curve, so they are evaluated on a rasterization
         this dense and interpolated linearly by arc length to the binding's
         samples; at ``frame_density >= density`` every sample gets its own.
+    reach : (float, float) or None
+        The far field, ``(inner, outer)`` in net radii (the RMS distance of
+        the net's samples from their centroid; default ``REACH``). Beyond its
+        net the single-sided mover integrates the outer curves' gradients into
+        drift; within ``inner`` of the nearest curve sample the result is the
+        mover's, beyond ``outer`` it is the far field — the net's robust
+        best-fit similarity T (:meth:`similarity`) plus the harmonic
+        interpolation of the net's displacement from T — with a smoothstep
+        between, where the position targets' ``F`` also fades into T's. The
+        far field is exact for a similarity of the whole net and bounded for
+        a local pose. ``None``: no far field (the mover everywhere).
+    form : {"mover", "residual"}
+        The position solve (``FORMS``). ``"residual"`` is harmonic
+        displacement (relative to the net's fit) plus a gradient correction
+        from the frames: on the ICT sculpts it wins the median on all three
+        nets of ``benchmarks/profile_mover.py`` but loses more single sculpts
+        to harmonic interpolation than ``"mover"`` (see ``BENCHMARKS.md``).
+        ``reach`` fades its targets and its correction as for ``"mover"``.
+    rotations : {"matrix", "log"}
+        How ``F`` is interpolated over the mesh (``ROTATION_MODES``):
+        ``"matrix"`` (default) the nine entries, which shrink where
+        neighbouring curves turn apart (a 90° fold between two curves: the
+        interpolated ``det F`` falls to 0.72); ``"log"`` each sample's
+        rotation (as a rotation vector relative to the net's fit) and stretch
+        apart, recomposed per face (``det F`` stays 1). ``"log"`` is the more
+        faithful on the ICT sculpts (``BENCHMARKS.md``), but with the face
+        rig's contact and untangle nodes as they are it leaves two crossing
+        skin faces at the ICT mouth corners in the ``frown`` expression, so
+        it is not the default yet.
 
     Attributes
     ----------
@@ -482,11 +637,24 @@ class ProfileMover:
 
     def __init__(self, mesh: PolyMesh, curvenet: Curvenet, kappa: float | None = None,
                  density: float = 5.0, binding: Binding | None = None, cross: str = "affine",
-                 frame_density: float = 1.0):
+                 frame_density: float = 1.0, reach: tuple[float, float] | None = REACH,
+                 rotations: str = "matrix", form: str = "mover"):
         if cross not in CROSS_MODES:
             raise CurvenetError(f"cross must be one of {', '.join(CROSS_MODES)}, got {cross!r}")
         if not (np.isfinite(frame_density) and frame_density > 0):
             raise CurvenetError(f"frame_density must be a positive number, got {frame_density!r}")
+        if form not in FORMS:
+            raise CurvenetError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
+        if rotations not in ROTATION_MODES:
+            raise CurvenetError(f"rotations must be one of {', '.join(ROTATION_MODES)}, got {rotations!r}")
+        if reach is not None:
+            try:
+                r = tuple(float(v) for v in reach)
+            except (TypeError, ValueError):
+                r = ()
+            if len(r) != 2 or not (np.isfinite(r).all() and 0.0 <= r[0] < r[1]):
+                raise CurvenetError(f"reach must be None or two numbers 0 <= inner < outer, got {reach!r}")
+            reach = r
         if binding is None:
             binding = Binding(mesh, curvenet, kappa=kappa, density=density)
         else:
@@ -504,6 +672,9 @@ class ProfileMover:
         self.density = binding.density
         self.cross = cross
         self.frame_density = float(frame_density)
+        self.reach = reach
+        self.rotations = rotations
+        self.form = form
         self.unreached = list(binding.unreached)
         self.rest_points = np.array(mesh.points)
         self.rest_controls = curvenet.rest_positions
@@ -523,6 +694,116 @@ class ProfileMover:
         self._frame_ops = self._sample_operators(self._interp)
         self._sample_ops = None
         self._face_mean, self._face_rhs = self._face_operators(binding.face_blocks)
+        self._a1 = np.ascontiguousarray(binding.A @ np.ones(mesh.n_points))
+        self._set_fit(coarse)
+        self._hinge = self._set_hinge() if any(c.hinge for c in curvenet.curves) else None
+
+    def _set_hinge(self) -> dict:
+        """The gradient interpolation on the mesh cut open along the hinge curves
+        (:mod:`deformers.mover_hinge`): its own factorization, right-hand side
+        maps and face means; the hinges' own samples do not constrain it."""
+        mesh, b = self.mesh, self.binding
+        paths = hinge_paths(self.curvenet, mesh)
+        cut, copies, _ = cut_along(mesh, [p for _, p, _ in paths], [c for _, _, c in paths])
+        n2 = cut.n_points
+        # Each sample's barycentric columns, moved to the copies its face uses.
+        surf = b.surface
+        offs = mesh.face_offsets
+        cols = np.array(surf.vertices, dtype=np.int64)
+        for r, f in enumerate(surf.face):
+            orig = mesh.face_indices[offs[f]:offs[f + 1]]
+            new = cut.face_indices[offs[f]:offs[f + 1]]
+            if (orig != new).any():
+                cols[r] = [new[np.flatnonzero(orig == v)[0]] for v in cols[r]]
+        hinge_curves = [k for k, c in enumerate(self.curvenet.curves) if c.hinge]
+        keep = ~np.isin(b.raster.curve, hinge_curves)
+        rows = np.repeat(np.arange(len(cols)), cols.shape[1])
+        w = np.where(keep[:, None], surf.weights, 0.0).ravel()
+        B = sp.csr_matrix((w, (rows, cols.ravel())), shape=(len(cols), n2))
+        B.eliminate_zeros()
+        L = assemble_laplacian(face_blocks(cut), n2)
+        comps = cut.components
+        reached = np.zeros(comps.max() + 1, dtype=bool)
+        reached[comps[B.indices]] = True
+        held = ~reached[comps]
+        A = (L + b.kappa * (B.T @ B)).tocsr()
+        if held.any():
+            k = sp.diags((~held).astype(float))
+            A = (k @ A @ k + sp.diags(held.astype(float))).tocsr()
+        kBt = sp.csr_matrix(b.kappa * B.T)
+        corner = np.full(mesh.n_faces, -1)
+        corner[self._live_faces] = np.arange(len(self._live_faces))
+        slot = corner[mesh.corner_face]
+        ok = slot >= 0
+        mean = sp.csr_matrix((1.0 / mesh.face_counts[mesh.corner_face[ok]], (slot[ok], cut.face_indices[ok])),
+                             shape=(len(self._live_faces), n2))
+        return {"factor": SparseCholesky(A), "a1": np.ascontiguousarray(A @ np.ones(n2)), "kBt": kBt, "frame_rhs": (kBt @ self._interp).tocsr(),
+                "sample_rhs": None, "mean": mean, "copies": copies}
+
+    def _interpolate(self, H: np.ndarray, to_rhs, frames: bool) -> np.ndarray:
+        """Per-face means of ``H`` (rows at the columns of ``to_rhs``) interpolated
+        over the mesh: on the mesh cut along the hinges, if the net has any."""
+        if self._hinge is None:
+            return self._face_mean @ shifted_solve(self.binding.factor, to_rhs @ H, self._a1)
+        hg = self._hinge
+        if frames:
+            rhs_map = hg["frame_rhs"]
+        else:
+            if hg["sample_rhs"] is None:
+                hg["sample_rhs"] = hg["kBt"]
+            rhs_map = hg["sample_rhs"]
+        return hg["mean"] @ shifted_solve(hg["factor"], rhs_map @ H, hg["a1"])
+
+    def _set_fit(self, coarse: Raster) -> None:
+        """Bind-time data of the net's similarity fit and the far field's blend weights.
+
+        Distances are to the nearest binding sample, in net radii (the RMS
+        distance of the samples from their centroid), so the reach scales with
+        the net. ``_beta`` (per point) blends the result into the far field,
+        ``_alpha`` (per face) fades the position targets' ``F`` into the
+        fit's gradient; held points keep weight 1 (they stay at rest). With
+        no far field the fit is only needed by ``rotations="log"`` (the
+        reference its rotations are taken from), with uniform weights.
+        """
+        b = self.binding
+        self._fit_ok = False
+        self._alpha = np.ones(self._face_mean.shape[0])
+        if self.reach is None and self.rotations == "matrix" and self.form == "mover":
+            return
+        samples = b.raster.samples
+        radius = float(np.sqrt(((samples - samples.mean(axis=0)) ** 2).sum(axis=1).mean()))
+        if not radius > 0:
+            raise CurvenetError("the curvenet's samples all lie at one place: no reach can be measured")
+        if self.reach is None:
+            beta = np.ones(self.mesh.n_points)
+        else:
+            dist = cKDTree(samples).query(self.rest_points)[0] / radius
+            beta = reach_weights(dist, *self.reach)
+            beta[b.held] = 1.0
+        self._beta = beta
+        self._alpha = self._face_mean @ beta
+        # The fit weighs each sample by its share of the far field: the
+        # harmonic interpolation's weight of that sample, summed over the
+        # far field's area (one adjoint solve, A z = area · (1 − β), w = κ B z).
+        # The far field thus follows the part of the net that borders it, not
+        # the mouth a pose moves.
+        mesh = self.mesh
+        area = np.zeros(mesh.n_points)
+        np.add.at(area, mesh.face_indices,
+                  np.repeat(np.linalg.norm(mesh.face_vector_areas(), axis=1) / mesh.face_counts,
+                            mesh.face_counts))
+        z = b.factor.solve(np.where(b.held, 0.0, area * (1.0 - beta) if self.reach else area))
+        # Fitted on the frame samples (a fifth of the binding's by default),
+        # each taking the shares of the binding samples interpolated from it.
+        w = self._interp.T @ np.clip(b.kappa * (b.B @ z), 0.0, None)
+        self._fit_weights = np.ascontiguousarray(w if w.sum() > 0 else np.ones(len(w)))
+        self._fit_S = coarse.S
+        self._fit_rest = np.ascontiguousarray(coarse.samples)
+        # A net whose samples lie on one line has no rotation to fit.
+        sv = np.linalg.svd(self._fit_rest - self._fit_rest.mean(axis=0), compute_uv=False)
+        self._fit_ok = bool(sv[1] > 1e-9 * sv[0])
+        self._kBtS = (self._kBt @ b.S).tocsr()
+        self._kBt_one = np.asarray(self._kBt.sum(axis=1)).ravel()
 
     def _face_operators(self, blocks) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """Face averaging (F' × N) and the right-hand side map (N × 3F') ``Σ_f L_f X̆_f F_fᵀ``.
@@ -536,6 +817,7 @@ class ProfileMover:
         """
         mesh = self.mesh
         live = np.flatnonzero(~self.binding.held[mesh.face_indices[mesh.face_offsets[:-1]]])
+        self._live_faces = live
         slot = np.full(mesh.n_faces, -1)
         slot[live] = np.arange(len(live))
         rows, cols, vals = [], [], []
@@ -602,8 +884,8 @@ class ProfileMover:
         (exactly 0-ish at rest: same operations, same bits)."""
         fr = self._frames
         t, length, n, cross = fr.evaluate(C)
-        Gt = frame_gradients(t, length, n, cross, fr.framed, fr.iso, self._rest_t, self._rest_l,
-                             self._rest_frame)
+        Gt = frame_gradients(t, length, n, cross, fr.framed, fr.iso, fr.iso_rotations(C), self._rest_t,
+                             self._rest_l, self._rest_frame)
         if not np.isfinite(Gt).all():
             bad = np.flatnonzero(~np.isfinite(Gt).all(axis=1))[0]
             c = self.curvenet.curves[int(fr.curve[bad])].name
@@ -676,13 +958,177 @@ class ProfileMover:
         """
         b = self.binding
         to_rhs, to_samples = ops
-        g = b.factor.solve(to_rhs @ Gt)
-        rhs = self._face_rhs @ (self._face_mean @ g).reshape(-1, 3)
+        if self.form == "residual":
+            return self._solve_residual(C, Gt, to_rhs)
+        A, c_rest, c_posed, gf = self._face_targets(C, Gt, to_rhs)
+        rhs = self._face_rhs @ gf.reshape(-1, 3)
         rhs += to_samples @ np.concatenate([Gt.reshape(-1, 3), C])
         rhs -= self._kBt_rest
-        x = b.factor.solve(rhs)
-        x += self.rest_points
-        return x
+        if self.reach is None:
+            x = shifted_solve(b.factor, rhs, self._a1)
+            x += self.rest_points
+            return x
+        # The same solve interpolates the net's displacement from the fit
+        # T(y) = A (y − c̆) + c: κBᵀ(S C − T(S C̆)).
+        shift = c_posed - A @ c_rest
+        sol = shifted_solve(b.factor, far_field_rhs(rhs, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift),
+                            self._a1)
+        # The result blends into the far field T(X̆) + h (held points: β = 1).
+        return blend_far_field(sol, self.rest_points, A, shift, self._beta)
+
+    def _solve_residual(self, C: np.ndarray, Gt: np.ndarray, to_rhs) -> np.ndarray:
+        """The residual form: harmonic displacement plus a gradient correction.
+
+        ``u_h = T(X̆) − X̆ + h`` is the net's fit T plus the harmonic
+        interpolation ``h`` of the displacement from it (the far field's);
+        the correction ``c`` solves ``A c = Σ_f L_f X̆_f (F_f − I)ᵀ − L u_h``,
+        which vanishes where the per-face targets are ``u_h``'s own gradients
+        (on faces with linear precision), so the result is harmonic wherever
+        the frames agree with it. Left free beyond the net, ``c`` still
+        carries a translation out (0.28 on the strip of
+        ``tests/test_mover_far_field.py``, against 7.1 for the mover without a
+        far field), so it fades out there by the far field's ``β``. ``h``
+        rides along the first solve (12 columns), ``c`` takes the second (3).
+        """
+        b = self.binding
+        A, c_rest, c_posed = self.similarity(C)
+        shift = c_posed - A @ c_rest
+        H = rotation_stretch(Gt, A) if self.rotations == "log" else Gt
+        far = far_field_rhs(self._kBt_rest, self._kBtS @ C, self._kBt_rest, self._kBt_one, A, shift)[:, 3:]
+        if self._hinge is None:
+            first = np.empty((len(self.rest_points), 12))
+            first[:, :9] = to_rhs @ H
+            first[:, 9:] = far
+            sol = shifted_solve(b.factor, first, self._a1)
+            gf, h = self._face_mean @ sol[:, :9], sol[:, 9:]
+        else:
+            gf = self._interpolate(H, to_rhs, to_rhs is self._frame_ops[0])
+            h = shifted_solve(b.factor, np.ascontiguousarray(far), self._a1)
+        if self.rotations == "log":
+            gf = compose_rotation_stretch(gf, self._alpha, A)
+        else:
+            gf *= self._alpha[:, None]
+            gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        u = self.rest_points @ (A - np.eye(3)).T
+        u += shift
+        u += h
+        u[b.held] = 0.0
+        rhs = self._face_rhs @ gf.reshape(-1, 3)
+        rhs -= b.L @ u
+        rhs[b.held] = 0.0
+        c = shifted_solve(b.factor, rhs, self._a1)
+        if self.reach is not None:
+            # Beyond the reach the result is the far field X̆ + u_h: the
+            # correction, left free there, would carry a translation out.
+            c *= self._beta[:, None]
+        u += c
+        u += self.rest_points
+        return u
+
+    def _face_targets(self, C, Gt, to_rhs):
+        """The net's fit and the position solve's per-face ``F − I`` (F', 9)."""
+        A, c_rest, c_posed = self.similarity(C)
+        frames = to_rhs is self._frame_ops[0]
+        if self.rotations == "log":
+            # Rotation vectors and stretches relative to the fit, interpolated
+            # apart and recomposed per face (faded to the fit's A away from the net).
+            gf = compose_rotation_stretch(self._interpolate(rotation_stretch(Gt, A), to_rhs, frames),
+                                          self._alpha, A)
+        else:
+            gf = self._interpolate(Gt, to_rhs, frames)
+            if self.reach is not None:
+                # Position targets fade from the frames' F to the fit's A away from the net.
+                gf *= self._alpha[:, None]
+                gf += np.outer(1.0 - self._alpha, (A - np.eye(3)).T.ravel())
+        return A, c_rest, c_posed, gf
+
+    def face_gradients(self, control_points: np.ndarray) -> np.ndarray:
+        """The per-face deformation gradients the position solve aims at.
+
+        Step 2 of :meth:`deform`: ``F`` interpolated over the mesh, averaged
+        per face (as matrices, or as rotations and stretches), faded into the
+        net's fit beyond the reach.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array
+
+        Returns
+        -------
+        (n_faces, 3, 3) array
+            The identity on faces of held (unreached) parts.
+
+        Examples
+        --------
+        >>> from facerig.mesh import PolyMesh
+        >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [4], [0, 1, 2, 3])
+        >>> net = Curvenet(m)
+        >>> _ = net.add_curve(net.add_points(vertices=[0, 2]))
+        >>> F = ProfileMover(m, net, reach=None).face_gradients(3.0 * net.rest_positions)
+        >>> bool(np.allclose(F, 3.0 * np.eye(3)))
+        True
+        """
+        C = self._check(control_points)
+        gf = self._face_targets(C, self._gradient_offsets(C), self._frame_ops[0])[3]
+        out = np.tile(np.eye(3), (self.mesh.n_faces, 1, 1))
+        out[self._live_faces] += gf.reshape(-1, 3, 3).transpose(0, 2, 1)
+        return out
+
+    def similarity(self, control_points: np.ndarray):
+        """The net's robust best-fit similarity from rest to ``control_points``.
+
+        Fitted to the frame samples (:func:`deformers.mover_far_field.similarity_fit`),
+        each weighted by its share of the far field; the far field follows it.
+        A net on one line gives the identity.
+
+        Parameters
+        ----------
+        control_points : (P, 3) array
+
+        Returns
+        -------
+        A : (3, 3) array
+            Scale times rotation.
+        c_rest, c_posed : (3,) arrays
+            Centroids: the fit maps ``y`` to ``A (y − c_rest) + c_posed``.
+        """
+        C = self._check(control_points)
+        if not self._fit_ok:
+            return np.eye(3), np.zeros(3), np.zeros(3)
+        return similarity_fit(self._fit_rest, self._fit_S @ C, self._fit_weights, FIT_ITERATIONS)
+
+
+def shifted_solve(factor: SparseCholesky, rhs: np.ndarray, a1: np.ndarray) -> np.ndarray:
+    """``A⁻¹ rhs`` as ``A⁻¹(rhs + A𝟙) − 𝟙``, ``a1 = A𝟙``, column by column.
+
+    The same solution, but a right-hand side that is zero on most rows (the
+    mover's: nonzero only next to the curves) drives the triangular solves
+    through subnormal numbers, which the CPU handles in microcode: on the
+    ICT head such a 9-column solve took 4.1 ms against 2.2 ms for a full one.
+    Shifted, every intermediate stays of order one; the solution loses
+    nothing beyond an ulp of 1 (2e-16).
+
+    Parameters
+    ----------
+    factor : SparseCholesky
+    rhs : (N, k) array
+    a1 : (N,) array
+        ``A @ ones``.
+
+    Returns
+    -------
+    (N, k) array
+
+    Examples
+    --------
+    >>> A = sp.csr_matrix(np.array([[2.0, -1.0], [-1.0, 2.0]]))
+    >>> shifted_solve(SparseCholesky(A), np.array([[1.0], [1.0]]), A @ np.ones(2)).round(12).tolist()
+    [[1.0], [1.0]]
+    """
+    b = rhs + a1[:, None]
+    x = factor.solve(b)
+    x -= 1.0
+    return x
 
 
 def _arc_interpolation(net: Curvenet, fine: Raster, coarse: Raster) -> sp.csr_matrix:
@@ -753,7 +1199,8 @@ class ProfileMoverNode(Node):
         """The curvenet (its own JSON format), kappa, density, cross mode and frame density."""
         m = self.mover
         return {"curvenet": m.curvenet.to_json(), "kappa": m.kappa, "density": m.density, "cross": m.cross,
-                "frame_density": m.frame_density}
+                "frame_density": m.frame_density, "reach": None if m.reach is None else list(m.reach),
+                "rotations": m.rotations, "form": m.form}
 
     @classmethod
     def from_json(cls, data: dict, arrays: Mapping[str, np.ndarray], context: Any = None) -> ProfileMoverNode:
@@ -768,11 +1215,16 @@ class ProfileMoverNode(Node):
             cross = str(data.get("cross", "affine"))
             # Files from before frame_density framed every sample.
             frame_density = float(data.get("frame_density", density))
+            # Files from before the far field had none.
+            reach = data.get("reach")
+            reach = None if reach is None else tuple(float(v) for v in reach)
+            rotations = str(data.get("rotations", "matrix"))
+            form = str(data.get("form", "mover"))
             shared = context.get("binding") if isinstance(context, Mapping) else None
             if (isinstance(shared, Binding) and shared.mesh is mesh and shared.kappa == kappa
                     and shared.density == density and shared.curvenet.to_json() == data["curvenet"]):
                 return cls(ProfileMover(mesh, shared.curvenet, binding=shared, cross=cross,
-                                        frame_density=frame_density))
+                                        frame_density=frame_density, reach=reach, rotations=rotations, form=form))
             net = Curvenet.from_json(data["curvenet"], mesh, source=f"node type {cls.type_name} curvenet")
             return cls(ProfileMover(mesh, net, kappa=kappa, density=density, cross=cross,
-                                    frame_density=frame_density))
+                                    frame_density=frame_density, reach=reach, rotations=rotations, form=form))
