@@ -394,6 +394,66 @@ def read_keys(path: str | os.PathLike) -> Keys:
 # -- baking -------------------------------------------------------------------
 
 
+def frames_from(rig, source: "Take | Keys", fps: float | None = None, start: int | None = None,
+                to_controls: Callable | None = None) -> tuple[list[dict[str, float]], float, int, list[str]]:
+    """A take's or keyed curves' control values per frame for a rig, as ``facerig animate`` poses them.
+
+    Parameters
+    ----------
+    rig : facerig.Rig
+        The rig (its controls' ranges clip the values).
+    source : Take or Keys
+        From :func:`read_arkit_csv` or :func:`read_keys`.
+    fps : float, optional
+        Output frame rate (default: the take's capture rate, or the keys' rate).
+    start : int, optional
+        Time code of the first frame (default 1 for a take; for keys, their
+        first keyed frame at the output rate).
+    to_controls : callable, optional
+        For a take: ``to_controls(weights, ranges=...)`` → control values
+        (the face rig's :func:`rigs.face.arkit.arkit_controls`).
+
+    Returns
+    -------
+    frames : list of dict of str to float
+    fps : float
+    start : int
+    lacking : list of str
+        Controls the take drives that the rig lacks (left out of ``frames``).
+
+    Raises
+    ------
+    FormatError
+        Keys naming controls the rig lacks, or a take without ``to_controls``.
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> from rigs.face import build
+    >>> rig = build(default_face(1500), default_landmarks(default_face(1500)))
+    >>> from facerig.remap import RemapSpline
+    >>> keys = Keys(24.0, {"jaw_open": RemapSpline([(1, 0.0, "linear"), (3, 1.0, "linear")])})
+    >>> frames, fps, start, _ = frames_from(rig, keys)
+    >>> [f["jaw_open"] for f in frames], fps, start
+    ([0.0, 0.5, 1.0], 24.0, 1)
+    """
+    ranges = {n: (c.min, c.max) for n, c in rig.controls.items()}
+    if isinstance(source, Take):
+        if to_controls is None:
+            raise FormatError("a capture take needs to_controls: its shapes are not the rig's controls")
+        fps = source.rate if fps is None else fps
+        start = 1 if start is None else start
+        frames = [to_controls(w, ranges=ranges) for w in source.sample(fps)]
+        lacking = sorted({k for f in frames for k in f} - set(rig.controls))
+        if lacking:
+            frames = [{k: v for k, v in f.items() if k in rig.controls} for f in frames]
+        return frames, fps, start, lacking
+    fps = source.fps if fps is None else fps
+    start = round(source.first * fps / source.fps) if start is None else start
+    source.check(rig.controls)
+    return source.sample(fps, ranges=ranges), fps, start, []
+
+
 class ProgressBar:
     """A one-line progress bar on stderr, redrawn at most a few times a second.
 

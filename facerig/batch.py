@@ -267,8 +267,12 @@ def build_task(character: Character, out_dir: str) -> tuple[str, str]:
     return str(target), file_hash(target)
 
 
-def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float]:
-    """A shot's frames as control values, and its frame rate.
+def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float, int]:
+    """A shot's frames as control values, its frame rate and first time code.
+
+    An expressions shot is one frame per expression from time code 1, as
+    ``facerig pose --expression …`` writes it; a take or keys shot is what
+    ``facerig animate`` poses (:func:`facerig.animation.frames_from`).
 
     Parameters
     ----------
@@ -280,6 +284,7 @@ def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float]:
     -------
     frames : list of dict of str to float
     fps : float
+    start : int
 
     Raises
     ------
@@ -293,19 +298,23 @@ def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float]:
                 raise FacerigError(f"shot {shot.name!r}: unknown expression {e!r}; expressions: "
                                    f"{', '.join(rig.expressions)}")
             frames.append(dict(rig.expressions[e]))
-        return frames, shot.fps or 24.0
+        return frames, shot.fps or 24.0, 1
+    from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
+
     from . import animation
     if shot.kind == "arkit":
-        take = animation.read_arkit_csv(shot.path)
+        take = animation.read_arkit_csv(
+            shot.path, rename=lambda h: n if (n := canonical_name(h)) in ARKIT else None)
     else:
         take = animation.read_keys(shot.path)
-    return animation.control_frames(rig, take), shot.fps or take.fps
+    frames, fps, start, _ = animation.frames_from(rig, take, shot.fps, to_controls=arkit_controls)
+    return frames, fps, start
 
 
 def pose_chunk(rig_path: str, digest: str, shot: Shot, start: int, stop: int) -> tuple:
     """Pose frames ``start:stop`` of a shot: (points (T, N, 3), curvenet polylines per frame)."""
     rig = _load_rig(rig_path, digest)
-    frames, _ = shot_frames(rig, shot)
+    frames = shot_frames(rig, shot)[0]
     points, curves = [], []
     for values in frames[start:stop]:
         points.append(np.array(rig.pose(**values)))
@@ -316,14 +325,16 @@ def pose_chunk(rig_path: str, digest: str, shot: Shot, start: int, stop: int) ->
 def write_shot(rig_path: str, digest: str, shot: Shot, output: str, record: dict,
                *chunks) -> str:
     """Gather a shot's chunks in order and write its USD and record, atomically."""
+    from .cli import usd_units
     from .usd import write_animation
     rig = _load_rig(rig_path, digest)
-    _, fps = shot_frames(rig, shot)
+    _, fps, start = shot_frames(rig, shot)
     points = np.concatenate([c[0] for c in chunks])
     curves = [c for chunk in chunks for c in chunk[1]]
     out = Path(output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=curves, fps=fps)
+    write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=curves, fps=fps,
+                    start_frame=start, **usd_units(rig))
     _write_record(out, record)
     return output
 

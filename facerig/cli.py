@@ -254,7 +254,7 @@ def cmd_animate(args) -> int:
     from rigs.face import load
     from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
 
-    from .animation import ProgressBar, read_arkit_csv, read_keys, write_frames
+    from .animation import ProgressBar, frames_from, read_arkit_csv, read_keys, write_frames
     from .io import USD_EXTENSIONS
     out = Path(args.out)
     if out.suffix.lower() not in USD_EXTENSIONS:
@@ -267,24 +267,14 @@ def cmd_animate(args) -> int:
         take = read_arkit_csv(args.arkit, rename=lambda h: n if (n := canonical_name(h)) in ARKIT else None)
         if take.ignored:
             _progress(f"ignoring {len(take.ignored)} columns the face rig does not use: {', '.join(take.ignored)}")
-        fps = args.fps or take.rate
-        start = 1 if args.start is None else args.start
-        rig = load(args.rig)
-        ranges = {n: (c.min, c.max) for n, c in rig.controls.items()}
-        frames = [arkit_controls(w, ranges=ranges) for w in take.sample(fps)]
-        lacking = sorted({k for f in frames for k in f} - set(rig.controls))
-        if lacking:
-            _progress(f"ignoring controls this rig lacks: {', '.join(lacking)}")
-            frames = [{k: v for k, v in f.items() if k in rig.controls} for f in frames]
         source = f"{args.arkit} ({take.duration:.2f} s at {take.rate:g} fps)"
     else:
-        keys = read_keys(args.keys)
-        fps = args.fps or keys.fps
-        start = round(keys.first * fps / keys.fps) if args.start is None else args.start
-        rig = load(args.rig)
-        keys.check(rig.controls)
-        frames = keys.sample(fps, ranges={n: (c.min, c.max) for n, c in rig.controls.items()})
-        source = f"{args.keys} (frames {keys.first:g}-{keys.last:g} at {keys.fps:g} fps)"
+        take = read_keys(args.keys)
+        source = f"{args.keys} (frames {take.first:g}-{take.last:g} at {take.fps:g} fps)"
+    rig = load(args.rig)
+    frames, fps, start, lacking = frames_from(rig, take, args.fps, args.start, to_controls=arkit_controls)
+    if lacking:
+        _progress(f"ignoring controls this rig lacks: {', '.join(lacking)}")
     _progress(f"posing {len(frames)} frames at {fps:g} fps from {source}")
     bar = ProgressBar(len(frames)) if len(frames) >= 48 else None
     t0 = time.perf_counter()

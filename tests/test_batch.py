@@ -130,7 +130,7 @@ def test_bad_character_fails_alone(project, client, tmp_path, capsys):
 
 
 def test_killed_worker_still_gives_complete_outputs(project, client, tmp_path):
-    names = ["smile", "ah", "oo", "frown", "ee", "funnel", "sneer", "snarl"] * 4
+    names = ["smile", "ah", "oo", "frown", "ee", "funnel", "sneer", "snarl"] * 8
     jobs = read_jobs(jobs_file(project, [{"name": "saved", "rig": "saved.rig.json"}],
                                [{"name": "long", "expressions": names}], "jobs_kill.json"))
     pids = client.run(os.getpid)  # worker address -> process id
@@ -142,7 +142,6 @@ def test_killed_worker_still_gives_complete_outputs(project, client, tmp_path):
         while time.time() < deadline:
             for addr, keys in client.processing().items():
                 if any("pose_chunk" in str(k) for k in keys) and addr in pids:
-                    time.sleep(0.2)
                     os.kill(pids[addr], signal.SIGKILL)
                     killed.set()
                     return
@@ -196,3 +195,26 @@ def test_unreachable_scheduler_is_a_clear_error(project, capsys):
     code = main(["batch", str(jobs), "--out", "/tmp/never", "--scheduler", "tcp://127.0.0.1:9",
                  "--connect-timeout", "2"])
     assert code == 1 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in capsys.readouterr().err
+
+
+def test_take_and_keys_shots_equal_facerig_animate(project, client, tmp_path):
+    rows = ["Timecode,BlendShapeCount,JawOpen,MouthSmileLeft,EyeBlinkLeft"]
+    for k in range(30):
+        rows.append(f"00:00:{k // 30:02d}:{k % 30:02d}.000,3,{k / 29:.4f},{(29 - k) / 29:.4f},0.5")
+    (project / "take.csv").write_text("\n".join(rows) + "\n")
+    (project / "keys.json").write_text(json.dumps(
+        {"fps": 24, "controls": {"jaw_open": [[1, 0.0], [9, 1.0, "smooth"]], "smile_r": [[1, 0.2], [9, 0.8]]}}))
+    jobs = read_jobs(jobs_file(project, [{"name": "saved", "rig": "saved.rig.json"}],
+                               [{"name": "take", "arkit": "take.csv"}, {"name": "keyed", "keys": "keys.json"}],
+                               "jobs_anim.json"))
+    report = run_batch(jobs, tmp_path / "out", client, chunk=4)
+    assert report.ok, report.failed
+    for shot, flag, src in (("take", "--arkit", "take.csv"), ("keyed", "--keys", "keys.json")):
+        ref = tmp_path / f"{shot}.usdc"
+        assert main(["animate", str(project / "saved.rig.json"), flag, str(project / src), "--out", str(ref)]) == 0
+        got, want = usd_frames(tmp_path / "out" / "saved" / f"{shot}.usdc"), usd_frames(ref)
+        assert len(got) == len(want) > 1
+        assert all(np.array_equal(a, b) for a, b in zip(got, want)), shot
+        a, b = Usd.Stage.Open(str(ref)), Usd.Stage.Open(str(tmp_path / "out" / "saved" / f"{shot}.usdc"))
+        assert (a.GetStartTimeCode(), a.GetEndTimeCode(), a.GetTimeCodesPerSecond()) == \
+            (b.GetStartTimeCode(), b.GetEndTimeCode(), b.GetTimeCodesPerSecond())
