@@ -703,6 +703,98 @@ class JawDriver:
         return world
 
 
+def held_jaw_weights(height, depth, components, held, edge_graph, band: float, front: float,
+                     spread: float = 0.1) -> np.ndarray:
+    """How much each held point (teeth, gums, tongue) follows the jaw: 0 skull, 1 jaw.
+
+    Parts no curve reaches are moved by the jaw alone, and which bone a
+    point follows is decided per point. A part lying on one side of the bite
+    plane (a tooth, whose tip may reach just past it) moves rigidly with that
+    side's bone. A part spanning both jaws (one mesh holding the upper gum,
+    the palate and the tongue) is split along its own surface: its points
+    within ``front`` of its front-most point and more than ``band`` above
+    (below) the plane seed the skull (the jaw), every point goes with the
+    seeds nearer to it over the part's edges, and the weight blends smoothly
+    over ``band`` either side of the line where the two are equally near.
+    Height alone would not do: a soft palate hangs below the bite plane at
+    the back, yet belongs to the skull.
+
+    Parameters
+    ----------
+    height : (N,) float
+        Each point's signed height above the bite plane (e.g. the mouth
+        frame's y, 0 on the lip seam).
+    depth : (N,) float
+        Each point's position along the face's forward axis.
+    components : (N,) int
+        The mesh part of each point.
+    held : (N,) bool
+        The points to weight; the others get 0.
+    edge_graph : (N, N) sparse matrix
+        Edge lengths of the mesh (``PolyMesh.edge_graph``).
+    band : float
+        Half the width of the blend, and of the undecided slab about the
+        plane (mesh units, > 0).
+    front : float
+        How far behind its front a spanning part's seeds may lie (> 0).
+    spread : float
+        The fraction of a part's points that must lie beyond the band on
+        each side for it to be split.
+
+    Returns
+    -------
+    (N,) float in [0, 1]
+
+    Example
+    -------
+    A vertical strip of points 0.1 apart, one part, crossing the plane:
+
+    >>> import scipy.sparse as sp
+    >>> h = np.linspace(-1.0, 1.0, 21)
+    >>> G = sp.diags([np.full(20, 0.1)], [1], shape=(21, 21))
+    >>> w = held_jaw_weights(h, np.zeros(21), np.zeros(21, int), np.ones(21, bool), G + G.T, 0.25, 1.0)
+    >>> w[[0, 8, 10, 12, 20]].round(3).tolist()
+    [1.0, 0.972, 0.5, 0.028, 0.0]
+    """
+    h = np.asarray(height, dtype=np.float64)
+    z = np.asarray(depth, dtype=np.float64)
+    comp = np.asarray(components, dtype=np.int64)
+    held = np.asarray(held, dtype=bool)
+    if not (h.shape == z.shape == comp.shape == held.shape) or h.ndim != 1:
+        raise RigError(f"held_jaw_weights: height, depth, components and held must be (N,) alike, got "
+                       f"{h.shape}, {z.shape}, {comp.shape}, {held.shape}")
+    for what, v in (("height", h), ("depth", z)):
+        bad = held & ~np.isfinite(v)
+        if bad.any():
+            raise RigError(f"held_jaw_weights: {what} of point {int(np.flatnonzero(bad)[0])} is not finite")
+    if not (band > 0 and front > 0):
+        raise RigError(f"held_jaw_weights: band and front must be positive, got {band!r}, {front!r}")
+    from scipy.sparse.csgraph import dijkstra
+    n = int(comp.max()) + 1 if len(comp) else 0
+    count = lambda mask: np.bincount(comp, weights=(held & mask).astype(float), minlength=n)  # noqa: E731
+    size = np.maximum(count(np.ones_like(held)), 1.0)
+    split = (count(h < -band) > spread * size) & (count(h > band) > spread * size)
+    w = (count(h < 0) > 0.5 * size)[comp].astype(float)
+    G = sp.csr_matrix(edge_graph)
+    for c in np.flatnonzero(split):
+        ids = np.flatnonzero(held & (comp == c))
+        sub = G[ids][:, ids]
+        near = z[ids] > z[ids].max() - front
+        up, lo = np.flatnonzero(near & (h[ids] > band)), np.flatnonzero(near & (h[ids] < -band))
+        if len(up) == 0 or len(lo) == 0:
+            # No clear upper and lower front: fall back to the side of the plane.
+            t = np.clip(0.5 - 0.5 * h[ids] / band, 0.0, 1.0)
+        else:
+            d_up = dijkstra(sub, indices=up, min_only=True)
+            d_lo = dijkstra(sub, indices=lo, min_only=True)
+            # A piece of the part that neither seed set reaches keeps its side of the plane.
+            lost = ~np.isfinite(d_up) & ~np.isfinite(d_lo)
+            f = np.where(lost, -h[ids], 0.5 * (np.nan_to_num(d_up, posinf=1e300) - np.nan_to_num(d_lo, posinf=1e300)))
+            t = np.clip(0.5 + 0.5 * f / band, 0.0, 1.0)
+        w[ids] = t * t * (3.0 - 2.0 * t)
+    return np.where(held, w, 0.0)
+
+
 # ---------------------------------------------------------------------------
 # graph nodes
 

@@ -113,3 +113,31 @@ def self_intersecting_faces(mesh: PolyMesh, points=None, faces=None) -> np.ndarr
     hit = np.zeros(mesh.n_faces, dtype=bool)
     hit[tri_face[ms.current_mesh().face_selection_array()]] = True
     return hit
+
+
+# Face rigs on the four meshes, built once per session (each build factorizes).
+
+@pytest.fixture(scope="session")
+def default_rig():
+    from rigs import default_face, default_landmarks
+    from rigs.face import build
+    mesh = default_face(3000)
+    return build(mesh, default_landmarks(mesh))
+
+
+@pytest.fixture(scope="session")
+def ict_rig(ict_mesh):
+    from rigs.face import build
+    return build(ict_mesh, asset("ict_facekit", "landmarks.json"))
+
+
+@pytest.fixture(scope="session")
+def mediapipe_rig(mediapipe_mesh):
+    from rigs.face import build
+    return build(mediapipe_mesh, asset("mediapipe_canonical", "landmarks.json"))
+
+
+@pytest.fixture(scope="session")
+def makehuman_rig(makehuman_head):
+    from rigs.face import build
+    return build(makehuman_head, asset("makehuman_base", "landmarks.json"))

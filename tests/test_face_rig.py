@@ -11,15 +11,8 @@ from rigs.face import EXPRESSIONS, build, find_lip_seam, load
 
 
 @pytest.fixture(scope="module")
-def face():
-    mesh = default_face(3000)
-    return build(mesh, default_landmarks(mesh))
-
-
-@pytest.fixture(scope="module")
-def ict_rig(ict_mesh):
-    from tests.conftest import asset
-    return build(ict_mesh, asset("ict_facekit", "landmarks.json"))
+def face(default_rig):
+    return default_rig
 
 
 def _above_nose(rig):
@@ -200,6 +193,35 @@ def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
     assert np.allclose(pdist(P[idx]), pdist(rig.mesh.points[idx]), atol=1e-9 * rig.mesh.bounding_box_diagonal())
 
 
+def test_ict_mouth_parts_follow_the_bone_on_their_side(ict_rig):
+    # ICT's gums, palate and tongue are one part: the upper gum and the palate
+    # stay with the skull, the lower gum and the tongue go with the jaw, as in
+    # ICT's own jawOpen sculpt.
+    from facerig.io import read_mesh
+    from tests.conftest import asset
+    rig = ict_rig
+    sculpt = read_mesh(asset("ict_facekit", "jawOpen.obj")).points
+    m, held = rig.mesh, rig.binding.held
+    loc = rig.frame.to_local(m.points)
+    mouth = held & (np.abs(loc[:, 0]) < 2 * rig.frame.half_width) & (loc[:, 1] < 1.5 * rig.frame.half_width)
+    chin = rig.metadata["landmark_vertices"]["chin"]
+    ds = np.linalg.norm(sculpt - m.points, axis=1)
+    P = rig.pose(jaw_open=1.0)
+    d = np.linalg.norm(P - m.points, axis=1)
+    still = mouth & (ds < 0.01 * ds[chin])
+    moving = mouth & (ds > 0.5 * ds[chin])
+    assert still.sum() > 1000 and moving.sum() > 1000
+    # Before the per-point split 1,287 of these moved with the jaw.
+    assert (d[still] > 0.1 * d[chin]).sum() < 0.06 * still.sum()
+    # Those the sculpt moves go all the way with the jaw.
+    T = rig.graph.get("jaw.transforms")
+    M = T[1] @ np.linalg.inv(T[0])
+    rigid = np.linalg.norm(m.points @ M[:3, :3].T + M[:3, 3] - m.points, axis=1)
+    assert (d[moving] < 0.99 * rigid[moving]).sum() == 0
+    spanning = np.unique(m.components[still])
+    assert len(set(spanning) & set(np.unique(m.components[moving]))) >= 1
+
+
 def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
     import json
     from tests.conftest import asset
@@ -209,18 +231,6 @@ def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
         seam = find_lip_seam(mesh, lm)
         assert seam.upper[0] == seam.lower[0] and seam.upper[-1] == seam.lower[-1]
         assert not set(seam.upper[1:-1]) & set(seam.lower[1:-1])
-
-
-@pytest.fixture(scope="module")
-def mediapipe_rig(mediapipe_mesh):
-    from tests.conftest import asset
-    return build(mediapipe_mesh, asset("mediapipe_canonical", "landmarks.json"))
-
-
-@pytest.fixture(scope="module")
-def makehuman_rig(makehuman_head):
-    from tests.conftest import asset
-    return build(makehuman_head, asset("makehuman_base", "landmarks.json"))
 
 
 @pytest.mark.parametrize("which", ["mediapipe_rig", "makehuman_rig"])

@@ -368,3 +368,66 @@ def test_usdskel_rejects_bad_extension_and_leaves_nothing(tmp_path):
         write_usdskel(tmp_path / "a.usda", pts, counts, indices, w, sk,
                       [jaw.transforms(), np.eye(4)[None]])
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# held parts: which bone each point of a part no curve reaches follows
+
+
+def _strip(n=21):
+    from deformers.skin import held_jaw_weights
+    import scipy.sparse as sp
+    h = np.linspace(-1.0, 1.0, n)
+    G = sp.diags([np.full(n - 1, 2.0 / (n - 1))], [1], shape=(n, n))
+    return held_jaw_weights, h, (G + G.T).tocsr()
+
+
+def test_held_part_spanning_the_bite_plane_is_split_smoothly():
+    held_jaw_weights, h, G = _strip()
+    w = held_jaw_weights(h, np.zeros(21), np.zeros(21, int), np.ones(21, bool), G, 0.25, 1.0)
+    assert w[h < -0.3].min() == 1.0 and w[h > 0.3].max() == 0.0
+    assert (np.diff(w) <= 0).all() and w[10] == pytest.approx(0.5)
+    # A blend, not a cut: no step is more than a third of the way.
+    assert np.abs(np.diff(w)).max() < 0.35
+
+
+def test_held_part_on_one_side_moves_rigidly():
+    held_jaw_weights, h, G = _strip()
+    # A lower tooth whose tip reaches just above the plane, an upper one just below.
+    comp = np.zeros(21, int)
+    lower = (h < 0.1)
+    comp[~lower] = 1
+    G = G.multiply(comp[:, None] == comp[None, :]).tocsr()
+    hh = np.where(lower, h - 0.9, h + 0.9)
+    hh[9], hh[12] = 0.05, -0.05
+    w = held_jaw_weights(hh, np.zeros(21), comp, np.ones(21, bool), G, 0.25, 1.0)
+    assert (w[comp == 0] == 1.0).all() and (w[comp == 1] == 0.0).all()
+    # Points not held get 0.
+    w = held_jaw_weights(hh, np.zeros(21), comp, np.arange(21) > 3, G, 0.25, 1.0)
+    assert (w[:4] == 0).all()
+
+
+def test_held_part_split_follows_its_surface_not_its_height():
+    # A palate: from the upper front down behind the tongue, one part with a
+    # tongue that starts at the lower front. The palate's back hangs below the
+    # bite plane but is reached over the surface from the upper front.
+    import scipy.sparse as sp
+    from deformers.skin import held_jaw_weights
+    k = 15
+    palate_h = np.concatenate([np.full(k, 0.5), np.linspace(0.5, -0.8, k)])
+    palate_z = np.concatenate([np.linspace(0, -2, k), np.full(k, -2.1)])
+    tongue_h = np.full(2 * k, -0.5)
+    tongue_z = np.linspace(0, -1.8, 2 * k)
+    h, z = np.concatenate([palate_h, tongue_h]), np.concatenate([palate_z, tongue_z])
+    n = 4 * k
+    rows = np.r_[np.arange(2 * k - 1), np.arange(2 * k, n - 1), [n - 1]]
+    cols = np.r_[np.arange(1, 2 * k), np.arange(2 * k + 1, n), [2 * k - 1]]  # joined at the back
+    P = np.stack([np.zeros(n), h, z], 1)
+    length = np.linalg.norm(P[rows] - P[cols], axis=1)
+    length[-1] = 2.0                               # down the throat and back up
+    G = sp.coo_matrix((length, (rows, cols)), shape=(n, n))
+    w = held_jaw_weights(h, z, np.zeros(n, int), np.ones(n, bool), (G + G.T).tocsr(), 0.1, 0.5)
+    assert (w[:2 * k] == 0.0).all() and (h[:2 * k] < -0.5).any()   # the palate, its low back included
+    assert (w[2 * k:] == 1.0).all()                                  # the tongue
+    with pytest.raises(RigError, match="band"):
+        held_jaw_weights(h, z, np.zeros(n, int), np.ones(n, bool), (G + G.T).tocsr(), 0.0, 0.5)

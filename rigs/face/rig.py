@@ -25,7 +25,7 @@ import numpy as np
 
 from deformers.contact import LipContact, LipContactNode, lip_flags
 from deformers.profile_mover import ProfileMover, ProfileMoverNode
-from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
+from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, held_jaw_weights, skin
 from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
@@ -81,6 +81,11 @@ NET_REMAPS = {
     "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
 GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
+#: Half the height (mouth half widths) over which a held part spanning the
+#: bite plane blends from the jaw to the skull.
+HELD_BAND = 0.1
+#: How far behind its front (half widths) a spanning part's points seed the split.
+HELD_FRONT = 1.0
 #: Lip contact settings, in mouth half widths: how far from the seam lip faces
 #: are tested against the other lip, and a lip's inner wall against its outer
 #: skin (the wall reaches far behind the seam); the deepest penetration
@@ -466,13 +471,13 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.add(RemapNode(), "gate")
     g.connect("parametrize.radial", "gate.x")
     g.set("gate.spline", RemapSpline(GATE_KEYS))
-    # Unreached parts below the seam (lower teeth, gums) follow the jaw.
+    # Unreached parts follow the bone on their side of the bite plane (the
+    # seam's): lower teeth, gum and tongue the jaw, upper ones the skull,
+    # point by point where one part spans both (ICT's gums and tongue).
     held = binding.held
-    below = frame.to_local(mesh.points)[:, 1] < 0
-    comp = mesh.components
-    frac = np.bincount(comp, weights=below.astype(float), minlength=mesh.n_components) / np.maximum(
-        np.bincount(comp, minlength=mesh.n_components), 1)
-    held_jaw = np.where(held, (frac[comp] > 0.5).astype(float), 0.0)
+    local = frame.to_local(mesh.points)
+    held_jaw = held_jaw_weights(local[:, 1], local[:, 2], mesh.components, held, mesh.edge_graph,
+                                HELD_BAND * frame.half_width, HELD_FRONT * frame.half_width)
     g.add(FaceOutput(mesh.points, held, held_jaw), "out")
     g.connect("mover.points", "out.deformed")
     g.connect("gate.y", "out.gate")
