@@ -63,6 +63,57 @@ def test_smile_mirror_symmetry(face):
     assert err <= 0.01 * np.linalg.norm(dl, axis=1).max()
 
 
+MIRRORED = [({"smile_l": 1.0}, {"smile_r": 1.0}), ({"frown_l": 1.0}, {"frown_r": 1.0}),
+            ({"upper_lip_raise_l": 1.0}, {"upper_lip_raise_r": 1.0}),
+            ({"lower_lip_depress_l": 1.0}, {"lower_lip_depress_r": 1.0}),
+            ({"lip_stretch_l": 1.0}, {"lip_stretch_r": 1.0}),
+            ({"jaw_side": 1.0, "jaw_open": 0.2}, {"jaw_side": -1.0, "jaw_open": 0.2}),
+            ({"mouth_side": 1.0}, {"mouth_side": -1.0})]
+
+
+@pytest.fixture(scope="module")
+def ict_mirrored_rig(ict_mesh):
+    # ICT made exactly symmetric (its points are mirrored to 0.03 cm): a
+    # gum-and-tongue point 0.03 cm off its mirror image shifts the jaw split
+    # of that part by up to 0.08, the rest of the rig does not see it.
+    from facerig.quality import mirror_partner
+    from tests.conftest import asset
+    m = ict_mesh
+    P = np.asarray(m.points)
+    sym = P.copy()
+    for c in range(m.n_components):
+        # Each part is its own mirror image, or the mirror of another (the eyes).
+        ids = np.flatnonzero(m.components == c)
+        own = mirror_partner(P[ids], 0.05)
+        src = ids[own] if (own >= 0).all() else mirror_partner(P, 0.05)[ids]
+        assert (src >= 0).all()
+        left = P[ids, 0] < 0
+        sym[ids[left]] = P[src[left]] * [-1.0, 1.0, 1.0]
+    sym[np.abs(sym[:, 0]) < 1e-6, 0] = 0.0
+    return build(m.with_points(sym), asset("ict_facekit", "landmarks.json"))
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig", "ict_mirrored_rig", "mediapipe_rig", "makehuman_rig"])
+def test_left_controls_mirror_right_ones(which, request):
+    # A mirror-symmetric mesh (ICT's to 0.03 cm) with mirrored landmarks: the
+    # refit net, its samples and so the rig are mirror symmetric. Before, the
+    # bag's points were rooted off the plane, the loops' samples started at the
+    # right corner, neighbouring points merged in creation order, and spokes
+    # down the middle bound each sample to one side: smile_l mirrored missed
+    # smile_r by 2.1 % of the motion on ICT.
+    from facerig.quality import mirror_error, mirror_partner
+    rig = request.getfixturevalue(which)
+    fr = rig.frame
+    rest = fr.to_local(rig.mesh.points)
+    partner = mirror_partner(rest, 1e-3 * fr.half_width)
+    assert (partner >= 0).mean() > 0.99
+    for left, right in MIRRORED:
+        if which == "ict_rig" and "jaw_side" in left:
+            continue        # the jaw's split of ICT's gums sees its 0.03 cm asymmetry
+        err = mirror_error(rest, fr.to_local(rig.pose(**left)), fr.to_local(rig.pose(**right)), partner)
+        assert err <= 1e-3, (left, err)
+
+
 def test_expression_library(face):
     assert len(face.expressions) >= 12
     for name in ("neutral", "smile", "frown", "ah", "oo", "ee", "funnel", "sneer", "snarl",

@@ -35,7 +35,7 @@ from .seam import LipSeam, landmark_vertices
 
 MAPS = ("u", "v", "radial", "depth")
 #: Seam fractions (−1 right corner … 1 left corner) where spokes start.
-SPOKE_FRACTIONS = (-0.5, 0.0, 0.5)
+SPOKE_FRACTIONS = (-0.6, -0.2, 0.2, 0.6)
 #: Seam fractions (from the centre, 1 at the corners) within which ``v`` is hand-set.
 V_HELD = 0.4
 
@@ -196,12 +196,29 @@ def _bag_profile(mesh: PolyMesh, frame: MouthFrame, bag: np.ndarray, count: int 
     -------
     back : (3,) local position
     roof, floor : (count, 3) local positions
+
+    ``None`` where the bag has no section by its mid-plane.
     """
-    local = frame.to_local(mesh.points[bag])
+    local = frame.to_local(mesh.points)
     tol = 1.5 * mesh.mean_edge_length()
-    mid = local[np.abs(local[:, 0]) < tol]
+    # The bag's section by its mid-plane: its points on the plane and where its
+    # edges cross it. Points picked there lie on the surface and on the plane,
+    # so a mirror-symmetric face gets the same net on both sides (a position
+    # rooted at its closest point, on a fan of triangles that is not
+    # symmetric, would land off the plane).
+    x = local[:, 0]
+    on = np.abs(x) <= 1e-9 * frame.half_width
+    x = np.where(on, 0.0, x)
+    e = mesh.edges[bag[mesh.edges].all(axis=1)]
+    cross = e[x[e[:, 0]] * x[e[:, 1]] < 0]
+    t = x[cross[:, 0]] / (x[cross[:, 0]] - x[cross[:, 1]])
+    mid = np.concatenate([local[bag & on],
+                          local[cross[:, 0]] + t[:, None] * (local[cross[:, 1]] - local[cross[:, 0]])])
+    mid[:, 0] = 0.0
     if len(mid) < 4:
-        mid = local[np.argsort(np.abs(local[:, 0]))[:16]]
+        # No surface along the mid-plane (a bag of two side walls): a curve
+        # down the middle would bind to whichever wall is nearer.
+        return None
     back = mid[np.argmin(mid[:, 2])] * [0.0, 1.0, 1.0]
     front = mid[:, 2].max()
     roof, floor = [], []
@@ -210,8 +227,9 @@ def _bag_profile(mesh: PolyMesh, frame: MouthFrame, bag: np.ndarray, count: int 
         near = mid[np.abs(mid[:, 2] - z) < tol]
         if len(near) == 0:
             near = mid[np.argsort(np.abs(mid[:, 2] - z))[:4]]
-        roof.append([0.0, near[:, 1].max(), z])
-        floor.append([0.0, near[:, 1].min(), z])
+        # The section's own points, so that each lies on the surface.
+        roof.append(near[np.argmax(near[:, 1])])
+        floor.append(near[np.argmin(near[:, 1])])
     return back, np.array(roof), np.array(floor)
 
 
@@ -265,6 +283,16 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         # the front-most skin point under (x, y). A target that lands on an
         # existing point (a coarse mesh, or a face cut off below the chin) reuses it.
         hit, pos = skin.cast(frame.to_world([[x, y, z_front]]), -frame.z[None])
+        if not hit[0]:
+            # A ray down an edge may slip between its two faces: the mean hit
+            # of two rays either side (a pair that mirrors onto itself).
+            d = 1e-4 * mesh.mean_edge_length()
+            for off in ([[d, 0.0], [-d, 0.0]], [[0.0, d], [0.0, -d]]):
+                o = np.column_stack([x + np.array(off)[:, 0], y + np.array(off)[:, 1], [z_front] * 2])
+                two, at2 = skin.cast(frame.to_world(o), -np.repeat(frame.z[None], 2, axis=0))
+                if two.all():
+                    hit, pos = two[:1], at2.mean(axis=0, keepdims=True)
+                    break
         if not hit[0]:
             pos = frame.to_world([[x, y, frame.to_local(mesh.points[front.vertex((x, y))])[2]]])
         return dedupe(net.add_point(position=pos[0], component=comp))
@@ -325,14 +353,28 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         ring = list(spoke_angles) + [spoke_angles[0] - 2 * np.pi]
         for t0, t1 in zip(ring[:-1], ring[1:]):
             ts += list(np.linspace(t0, t1, extra + 2)[:-1])
-        ids = [at(*ellipse(t, rx, top, bot)) for t in ts]
+        # Made from the top down, each right point just before its mirror
+        # image: a point merged into an earlier neighbour then merges the
+        # same way on both sides.
+        ts = np.array(ts)
+        off = np.abs((ts - 0.5 * np.pi + np.pi) % (2 * np.pi) - np.pi)
+        ids = [0] * len(ts)
+        for k in np.lexsort((np.cos(ts) >= 0, np.round(off, 9))):
+            ids[k] = at(*ellipse(ts[k], rx, top, bot))
         keyed = ids[:: extra + 1]
-        return ids, keyed, np.array(ts)
+        return ids, keyed, ts
 
     ext_ids, ext_key, ext_t = loop(1.55 * a, top_e, bot_e, 1)
-    anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 2)
-    add_curve(ext_ids, closed=True, name="extent")
-    add_curve(anc_ids, closed=True, name="anchor")
+    # An odd number of points between spokes: one lies on the mid-plane, top and bottom.
+    anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 1)
+    # A closed curve's samples are spaced evenly from its first point: starting
+    # it on the mid-plane (the top of the loop) makes them mirror symmetric.
+    def from_top(ids, ts):
+        k = int(np.argmin(np.abs(ts - 0.5 * np.pi)))
+        return ids[k:] + ids[:k]
+
+    add_curve(from_top(ext_ids, ext_t), closed=True, name="extent")
+    add_curve(from_top(anc_ids, anc_t), closed=True, name="anchor")
 
     # Spoke k starts at: right corner, upper seam points (right→left), left corner, lower (left→right).
     def seam_at(ids, f):
@@ -368,29 +410,36 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         chain.append(an)
         add_curve(chain, name=f"spoke{k}")
     # Right corner (angle π) under the mouth to the left corner (angle 2π ≡ 0).
+    if chin_pt not in [p for _, p in jaw_pts]:
+        jaw_pts.append((1.5 * np.pi, chin_pt))
     jaw_pts.sort(key=lambda q: q[0] if q[0] > 1e-9 else 2 * np.pi)
     add_curve([p for _, p in jaw_pts], name="jaw_line")
 
     bag = _mouth_bag(mesh, frame, seam, comp)
     back, bag_fronts = None, []
+    profile = None
     if bag is not None:
-        # Bag points lie on the mid-plane, so a symmetric face gets a symmetric net.
-        part = int(np.bincount(mesh.components[bag]).argmax())
-        # Dense enough that the curve hugs the roof: samples cutting through the
-        # cavity would bind to whichever side wall happens to be nearer.
         depth = frame.to_local(mesh.points[bag])[:, 2]
         count = int(np.clip(np.ptp(depth) / (1.5 * mesh.mean_edge_length()), 3, 16))
-        back_q, roof, floor = _bag_profile(mesh, frame, bag, count)
+        profile = _bag_profile(mesh, frame, bag, count)
+    if profile is not None:
+        # Bag points lie on the mid-plane, so a symmetric face gets a symmetric net.
+        part = int(np.bincount(mesh.components[bag]).argmax())
+        # Dense enough that the curve hugs the roof (the count above): samples
+        # cutting through the cavity would bind to whichever side wall is nearer.
+        back_q, roof, floor = profile
         root = lambda q: net.add_point(position=frame.to_world(q), component=part)  # noqa: E731
         back = root(back_q)
         # The bag's curves start just inside the mouth, apart from the skin's net:
         # leaving a seam point they would run along the lip's inner face, the
         # same way as the spoke there, and give the point no frame.
-        bag_curves = [[root(q) for q in roof] + [back]]
+        # Two depths may pick the same point of a coarse section: once is enough.
+        distinct = lambda Q: [q for k, q in enumerate(Q) if k == 0 or not np.array_equal(q, Q[k - 1])]  # noqa: E731
+        bag_curves = [[root(q) for q in distinct(roof)] + [back]]
         # A floor curve only where the bag has a floor apart from its roof; two
         # curves through the same points with different v would fight.
         if (roof[:, 1] - floor[:, 1]).min() > 0.3 * frame.half_width:
-            bag_curves.append([root(q) for q in floor] + [back])
+            bag_curves.append([root(q) for q in distinct(floor)] + [back])
         for name, ids in zip(("bag_upper", "bag_lower"), bag_curves):
             add_curve(ids, name=name)
         bag_fronts = [ids[0] for ids in bag_curves]
