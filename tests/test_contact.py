@@ -171,7 +171,7 @@ def test_lip_flags_bad_seams():
 
 def test_face_rig_contact_separates_lips_driven_into_each_other():
     # On the built-in face, a funnel with the jaw closed drives lip skin into
-    # lip skin (26 faces cross); the contact node (the rig's output) removes it.
+    # lip skin (18 faces cross); the contact node (the rig's output) removes it.
     from rigs import default_face, default_landmarks
     from rigs.face import build
     mesh = default_face(3000)
@@ -181,5 +181,5 @@ def test_face_rig_contact_separates_lips_driven_into_each_other():
     rig.pose(funnel=1.0)
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
-    assert before > 20 and after < 0.5 * before
+    assert before > 10 and after < 0.5 * before
     assert ("contact.points", "untangle.posed") in rig.graph.connections and rig.output == "untangle.points"

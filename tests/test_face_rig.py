@@ -8,6 +8,7 @@ from facerig.solver import SparseCholesky
 from facerig.remap import RemapSpline
 from rigs import default_face, default_landmarks
 from rigs.face import EXPRESSIONS, build, find_lip_seam, load
+from rigs.face.rig import NET_REMAPS
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +156,7 @@ def test_weight_and_remap_edits_do_not_refactorize(face):
     assert stats["jaw_weight"]["computes"] == 1
     assert not np.allclose(remapped, base) and not np.allclose(edited, base)
     assert SparseCholesky.factorizations == before
-    face.set_remap("jaw_weight", RemapSpline([(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]))
+    face.set_remap("jaw_weight", RemapSpline(NET_REMAPS["jaw_weight"][1]))
     assert np.array_equal(face.pose(jaw_open=1.0), base)
 
 

@@ -71,7 +71,7 @@ EXPRESSIONS = {
 
 #: The default remap splines: (node name, the net map it reads, keys).
 NET_REMAPS = {
-    "jaw_weight": ("v", [(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]),
+    "jaw_weight": ("v", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
@@ -80,7 +80,7 @@ NET_REMAPS = {
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
     "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
-GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
+GATE_KEYS = [(1.97, 1.0, "smooth"), (2.0, 0.0, "smooth")]
 #: Half the height (mouth half widths) over which a held part spanning the
 #: bite plane blends from the jaw to the skull.
 HELD_BAND = 0.1

@@ -38,6 +38,9 @@ MAPS = ("u", "v", "radial", "depth")
 SPOKE_FRACTIONS = (-0.6, -0.2, 0.2, 0.6)
 #: Seam fractions (from the centre, 1 at the corners) within which ``v`` is hand-set.
 V_HELD = 0.4
+#: ``depth`` where the bag's curves start, just inside the mouth: the lip
+#: controls fade with depth, so the bag's front follows them only in part.
+BAG_FRONT_DEPTH = 0.3
 
 
 @dataclass(frozen=True)
@@ -490,13 +493,13 @@ def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, bac
         net.set_weight("depth", pid, 0.0)
     if back is not None:
         # The bag is its own part of the net: every map gets a value at each end.
-        # A lone bag curve runs down the middle of the cavity: it belongs to
-        # neither lip (v = ½), so the jaw takes it half-way, and the inner
-        # wall behind each lip shears by half as much as it would were the
-        # bag held with the upper lip.
-        single = len(bag_fronts) == 1
+        # Its first curve runs along the roof, its second (where the bag has a
+        # floor apart from the roof) along the floor: the roof goes with the
+        # upper lip (v = 1) and the floor with the lower, so the jaw does not
+        # shear the inner wall behind the upper lip (with v = ½ at the roof's
+        # front, it creased there when the jaw opened). They meet at the back.
         for k, front in enumerate(bag_fronts):
-            for name, value in (("u", 0.5), ("v", 0.5 if single else 1.0 - k), ("radial", 0.0), ("depth", 0.0)):
+            for name, value in (("u", 0.5), ("v", 1.0 - k), ("radial", 0.0), ("depth", BAG_FRONT_DEPTH)):
                 net.set_weight(name, front, value)
         for name, value in (("u", 0.5), ("v", 0.5),
                             ("radial", 0.0), ("depth", 1.0)):
