@@ -280,11 +280,12 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     skin = net.component_locator(comp)
     z_front = float(frame.to_local(mesh.points[mesh.components == comp])[:, 2].max()) + frame.half_width
 
-    def at(x, y):
+    def at(x, y, optional=False):
         # Root at the first skin hit of a ray from in front of the face, straight
         # back (symmetric targets give symmetric points); where the ray misses, at
-        # the front-most skin point under (x, y). A target that lands on an
-        # existing point (a coarse mesh, or a face cut off below the chin) reuses it.
+        # the front-most skin point under (x, y), or nowhere (None) for an
+        # optional point. A target that lands on an existing point (a coarse
+        # mesh, or a face cut off below the chin) reuses it.
         hit, pos = skin.cast(frame.to_world([[x, y, z_front]]), -frame.z[None])
         if not hit[0]:
             # A ray down an edge may slip between its two faces: the mean hit
@@ -297,6 +298,8 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
                     hit, pos = two[:1], at2.mean(axis=0, keepdims=True)
                     break
         if not hit[0]:
+            if optional:
+                return None
             pos = frame.to_world([[x, y, frame.to_local(mesh.points[front.vertex((x, y))])[2]]])
         return dedupe(net.add_point(position=pos[0], component=comp))
 
@@ -350,7 +353,7 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
     def ellipse(t, rx, top, bot):
         return rx * np.cos(t), (top if np.sin(t) >= 0 else bot) * np.sin(t)
 
-    def loop(rx, top, bot, extra):
+    def loop(rx, top, bot, extra, optional=False):
         # Loop points at the spoke angles, plus `extra` between each pair.
         ts = []
         ring = list(spoke_angles) + [spoke_angles[0] - 2 * np.pi]
@@ -362,14 +365,26 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         ts = np.array(ts)
         off = np.abs((ts - 0.5 * np.pi + np.pi) % (2 * np.pi) - np.pi)
         ids = [0] * len(ts)
-        for k in np.lexsort((np.cos(ts) >= 0, np.round(off, 9))):
-            ids[k] = at(*ellipse(ts[k], rx, top, bot))
+        order = np.lexsort((np.cos(ts) >= 0, np.round(off, 9)))
+        for k in order:
+            ids[k] = at(*ellipse(ts[k], rx, top, bot), optional=optional)
+        missing = np.array([i is None for i in ids])
+        # Only a single run of missing points is left out (the loop stays one
+        # curve); any others are rooted where they would have been.
+        starts = np.flatnonzero(missing & ~np.roll(missing, 1))
+        if len(starts) > 1 or missing.all():
+            for k in order:
+                if ids[k] is None:
+                    ids[k] = at(*ellipse(ts[k], rx, top, bot))
         keyed = ids[:: extra + 1]
         return ids, keyed, ts
 
     ext_ids, ext_key, ext_t = loop(1.55 * a, top_e, bot_e, 1)
     # An odd number of points between spokes: one lies on the mid-plane, top and bottom.
-    anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 1)
+    # Where the face ends above the anchor's targets (a mask cut off at the
+    # chin), the anchor is an open arc over what skin there is: pinned to the
+    # chin's edge, it would hold the chin still while the jaw drops the lip.
+    anc_ids, anc_key, anc_t = loop(2.5 * a, top_a, bot_a, 1, optional=True)
     # A closed curve's samples are spaced evenly from its first point: starting
     # it on the mid-plane (the top of the loop) makes them mirror symmetric.
     def from_top(ids, ts):
@@ -377,7 +392,15 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
         return ids[k:] + ids[:k]
 
     add_curve(from_top(ext_ids, ext_t), closed=True, name="extent")
-    add_curve(from_top(anc_ids, anc_t), closed=True, name="anchor")
+    if None in anc_ids:
+        gap = np.array([i is None for i in anc_ids])
+        first = int(np.flatnonzero(gap & ~np.roll(gap, 1))[0])
+        run = [anc_ids[(first + j) % len(anc_ids)] for j in range(len(anc_ids))]
+        add_curve([i for i in run if i is not None], name="anchor")
+        anc_t = anc_t[~gap]
+        anc_ids = [i for i in anc_ids if i is not None]
+    else:
+        add_curve(from_top(anc_ids, anc_t), closed=True, name="anchor")
 
     # Spoke k starts at: right corner, upper seam points (right→left), left corner, lower (left→right).
     def seam_at(ids, f):
@@ -410,7 +433,8 @@ def refit_template(mesh: PolyMesh, landmarks: dict, seam: LipSeam,
             jp = chin_pt if abs(np.cos(t)) < 1e-9 else at(*ellipse(t, 2.05 * a, top_a, 0.5 * (bot_e + bot_a)))
             chain.append(jp)
             jaw_pts.append((t % (2 * np.pi) if t < np.pi - 1e-9 else t, jp))
-        chain.append(an)
+        if an is not None:
+            chain.append(an)
         add_curve(chain, name=f"spoke{k}")
     # Right corner (angle π) under the mouth to the left corner (angle 2π ≡ 0).
     if chin_pt not in [p for _, p in jaw_pts]:
