@@ -170,16 +170,16 @@ def test_lip_flags_bad_seams():
 
 
 def test_face_rig_contact_separates_lips_driven_into_each_other():
-    # On the built-in face, a funnel with the jaw closed drives lip skin into
-    # lip skin (18 faces cross); the contact node (the rig's output) removes it.
+    # On the built-in face, a funnel and a pucker with the jaw closed drive lip
+    # skin into lip skin (41 faces cross); the contact node removes it.
     from rigs import default_face, default_landmarks
     from rigs.face import build
     mesh = default_face(3000)
     rig = build(mesh, default_landmarks(mesh))
     m = rig.mesh
     skin = m.face_components == m.components[rig.metadata["seam_upper"][0]]
-    rig.pose(funnel=1.0)
+    rig.pose(funnel=1.0, pucker=1.0)
     before = self_intersecting_faces(m, rig.graph.get("out.points"), faces=skin).sum()
     after = self_intersecting_faces(m, rig.graph.get("contact.points"), faces=skin).sum()
-    assert before > 10 and after < 0.5 * before
+    assert before > 20 and after < 0.5 * before
     assert ("contact.points", "untangle.posed") in rig.graph.connections and rig.output == "untangle.points"

@@ -36,8 +36,8 @@ from .seam import LipSeam, landmark_vertices
 MAPS = ("u", "v", "radial", "depth")
 #: Seam fractions (−1 right corner … 1 left corner) where spokes start.
 SPOKE_FRACTIONS = (-0.6, -0.2, 0.2, 0.6)
-#: Seam fractions (from the centre, 1 at the corners) within which ``v`` is hand-set.
-V_HELD = 0.4
+#: The exponent p of the seam's ``v`` profile ½ ± ½ (1 − f²)^p (see ``_author_maps``).
+V_PROFILE = 1.5
 #: ``depth`` where the bag's curves start, just inside the mouth: the lip
 #: controls fade with depth, so the bag's front follows them only in part.
 BAG_FRONT_DEPTH = 0.3
@@ -489,18 +489,20 @@ def _author_maps(net, frame, seam_u, seam_l, ext_ids, ext_t, anc_ids, anc_t, bac
     for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
         for pid, t in zip(ids, ts):
             net.set_weight("u", pid, 0.5 + 0.5 * np.cos(t))
-    # v: 1 on the upper lip, 0 on the lower, ½ at the corners. Only the middle
-    # of the seam is held: toward the corners v is auto-smooth, so the lips
-    # blend into one body over the outer part of the seam. Held all the way, v
-    # would jump from ½ to 1 within an edge of the corner, and any control
-    # weighted by it (the jaw) would shear the corner there and fold it.
+    # v: 1 on the upper lip, 0 on the lower, ½ at the corners, along the seam
+    # as ½ ± ½ (1 − f²)^p (f: −1 right corner … 1 left). The jaw takes each
+    # seam point by its v, so the opening's outline follows that profile: held
+    # at 1 over the middle and ramped to ½ at the corners, it opened as a
+    # hexagon; the profile opens it round. Its slope at the corners is 0 for
+    # p > 1, so the two lips part gradually there: a steep v across the corner
+    # (the lips' shear) creased it when the jaw opened.
     net.set_weight("v", r, 0.5)
     net.set_weight("v", l, 0.5)
-    for seam, value in ((seam_u, 1.0), (seam_l, 0.0)):
+    for seam, side in ((seam_u, 1.0), (seam_l, -1.0)):
         n = len(seam) - 1
         for k in range(1, n):
-            if abs(2 * k / n - 1) <= V_HELD:
-                net.set_weight("v", seam[k], value)
+            f = 2 * k / n - 1
+            net.set_weight("v", seam[k], 0.5 + 0.5 * side * (1.0 - f * f) ** V_PROFILE)
     for ids, ts in ((ext_ids, ext_t), (anc_ids, anc_t)):
         for pid, t in zip(ids, ts):
             if abs(np.sin(t)) > 0.5:
