@@ -7,7 +7,9 @@ the ring's vertices between the two mouth corners are doubled, the upper
 copies closing the upper lip and the lower copies the lower lip, so the
 lips are separate sheets of faces meeting only at the corners. The slit's
 rim (the inner lip seam) continues inward as a tube that closes into a
-pouch, the mouth bag. The only boundary is the neck.
+pouch, the mouth bag. Inside the bag sit two rows of teeth, each a closed
+box swept along an arch: parts of their own, which the face rig moves with
+the skull (upper) or the jaw (lower). The only boundary is the neck.
 
 Shape comes from a smooth base head (a swept ellipse profile, embedded by
 construction, with the mouth bag swept inside it) bent by shears
@@ -212,7 +214,12 @@ class _Layout:
     @property
     def n_points(self) -> int:
         n = 2 * self.half
-        return 1 + n * self.rings + (2 * self.k - 1) + self.bag * 4 * self.k
+        return 1 + n * self.rings + (2 * self.k - 1) + self.bag * 4 * self.k + 2 * 4 * self.teeth
+
+    @property
+    def teeth(self) -> int:
+        """Sections along each row of teeth (one per slit column)."""
+        return 2 * self.k + 1
 
 
 def _layout_for(c: float) -> _Layout:
@@ -307,7 +314,13 @@ def _build(lay: _Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         (1.0 - s) * rim[None, :, 2] + s * _BAG_BACK), axis=-1).reshape(-1, 3)
     bag_ids = 1 + M * n + (2 * k - 1) + np.arange(D * L).reshape(D, L)
 
-    points = _deform(np.concatenate([pole, grid, lower, bag]))
+    # Teeth: an upper and a lower row, each a closed box swept along an arch
+    # inside the bag, between its roof and floor at one depth of the sweep,
+    # so the same shears that bend the bag keep them inside it.
+    T = lay.teeth
+    base = 1 + M * n + (2 * k - 1) + D * L
+    teeth_pts, teeth_quads, teeth_mirror = _teeth(T, base)
+    points = _deform(np.concatenate([pole, grid, lower, bag, teeth_pts]))
 
     # Faces. Skin quads run (i, j) -> (i+1, j) -> (i+1, j+1) -> (i, j+1),
     # which faces outward; the band under the slit starts from the lower copies.
@@ -325,7 +338,7 @@ def _build(lay: _Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cap = np.stack([end[p], end[p + 1], end[L - p - 1], end[L - p]], axis=1)
     cap_tris = np.array([[end[0], end[1], end[L - 1]],
                          [end[2 * k - 1], end[2 * k], end[2 * k + 1]]])
-    quads = np.concatenate([skin, tube, cap])
+    quads = np.concatenate([skin, tube, cap, teeth_quads])
     tris = np.concatenate([fan, cap_tris])
     counts = np.concatenate([np.full(len(tris), 3), np.full(len(quads), 4)]).astype(np.int64)
     indices = np.concatenate([tris.ravel(), quads.ravel()]).astype(np.int64)
@@ -337,12 +350,69 @@ def _build(lay: _Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     mirror[G] = G[:, (n - np.arange(n)) % n]
     mirror[low_ids] = low_ids[::-1]
     mirror[bag_ids] = bag_ids[:, (2 * k - np.arange(L)) % L]
+    mirror[base:] = teeth_mirror
     # Make the symmetry exact: each pair takes the lower-indexed point's
     # position, mirrored; points on the plane get x = 0.
     take = mirror < np.arange(len(points))
     points[take] = points[mirror[take]] * np.array([-1.0, 1.0, 1.0])
     points[mirror == np.arange(len(points)), 0] = 0.0
     return points, counts, indices
+
+
+def _bag_at(lam, s):
+    """Base-space bag: the rim point at ``lam`` (−1 right corner … 1 left) swept to depth ``s``.
+
+    Returns the point's x and z, and the heights of the bag's roof and floor
+    there, as the sweep in :func:`_build` makes them (upper and lower rim
+    copies sit on the seam, the slit's gap aside).
+    """
+    rim = _base_points(np.full_like(lam, _PHI_SEAM), lam * _THETA_CORNER)
+    height = _BAG_HEIGHT * np.sin(np.pi * s) * np.sqrt(np.clip(1.0 - lam * lam, 0.0, None))
+    width = 1.0 + 0.15 * np.sin(np.pi * s) - 0.3 * s
+    x = rim[..., 0] * width
+    z = (1.0 - s) * rim[..., 2] + s * _BAG_BACK
+    return x, z, _Y_SEAM + height, _Y_SEAM - height - _BAG_DROP * s * s
+
+
+def _teeth(sections: int, first: int):
+    """Base-space teeth: two closed boxes swept along arches inside the bag.
+
+    Returns points, quads (ids from ``first``) and the mirror map of the ids.
+    Each row is a tube of 4 quads around the arch, capped at both ends; it
+    spans 0.7 of the mouth's width, at sweep depths 0.26–0.34, a tenth of a
+    centimetre off the seam plane and 0.55 of the bag's half height there (the
+    roof and floor stay clear of it all along).
+    """
+    lam = np.linspace(-0.7, 0.7, sections)
+    pts, quads = [], []
+    for row, sign in enumerate((1.0, -1.0)):
+        ring = []
+        for s in (0.26, 0.34):
+            x, z, roof, floor = _bag_at(lam, np.full_like(lam, s))
+            wall = roof if sign > 0 else floor
+            near = np.full_like(x, _Y_SEAM + sign * 0.1)
+            far = near + 0.55 * (wall - near)
+            ring.append((x, z, near, far))
+        (x0, z0, n0, f0), (x1, z1, n1, f1) = ring
+        # Corners of each section, front-near, back-near, back-far, front-far.
+        c = np.stack([np.stack([x0, n0, z0], -1), np.stack([x1, n1, z1], -1),
+                      np.stack([x1, f1, z1], -1), np.stack([x0, f0, z0], -1)], axis=1)
+        ids = first + row * 4 * sections + np.arange(4 * sections).reshape(sections, 4)
+        pts.append(c.reshape(-1, 3))
+        j = np.arange(4)
+        side = np.stack([ids[:-1, j], ids[1:, j], ids[1:, (j + 1) % 4], ids[:-1, (j + 1) % 4]], axis=-1)
+        side = side.reshape(-1, 4)
+        caps = np.stack([ids[0], ids[-1, ::-1]])
+        q = np.concatenate([side, caps])
+        # Outward: the lower row's sections (near above far) turn the other way.
+        quads.append(q[:, ::-1] if sign > 0 else q)
+    P = np.concatenate(pts)
+    Q = np.concatenate(quads)
+    loc = np.arange(len(P))
+    row, rest = np.divmod(loc, 4 * sections)
+    sec, corner = np.divmod(rest, 4)
+    mirror = first + row * 4 * sections + (sections - 1 - sec) * 4 + corner
+    return P, Q, mirror
 
 
 # -- public API -----------------------------------------------------------------
@@ -360,10 +430,11 @@ def default_face(target_points: int = 5000) -> PolyMesh:
     -------
     PolyMesh
         A quad-dominant head in cm (+y up, looking down +z, +x its left),
-        mirror symmetric about ``x = 0``, one component whose only boundary
-        is the neck opening. The lips are separate sheets meeting at the
-        mouth corners; their inner edges (the lip seam) lead into a closed
-        mouth bag. The same call always returns the same arrays.
+        mirror symmetric about ``x = 0``. The head is one component whose
+        only boundary is the neck opening; the lips are separate sheets
+        meeting at the mouth corners; their inner edges (the lip seam) lead
+        into a closed mouth bag, which holds two rows of teeth (two more
+        components, closed). The same call always returns the same arrays.
 
     Raises
     ------
@@ -374,7 +445,7 @@ def default_face(target_points: int = 5000) -> PolyMesh:
     --------
     >>> m = default_face(2000)
     >>> m.n_components, len(m.boundary_loops)
-    (1, 1)
+    (3, 1)
     """
     if target_points < 500:
         raise ValueError(f"target_points must be at least 500, got {target_points}")

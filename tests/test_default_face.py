@@ -93,7 +93,7 @@ def test_only_boundary_is_the_neck(face, landmarks):
     mouth_y = min(landmarks["mouth_corner_l"][1], landmarks["lower_lip_bottom"][1])
     assert neck[:, 1].max() < mouth_y - 5.0
     assert np.isclose(neck[:, 1].max(), face.points[:, 1].min())
-    assert face.n_components == 1
+    assert face.n_components == 3          # the head, and two rows of teeth
 
 
 def test_two_manifold_and_consistently_oriented(face):
@@ -230,9 +230,10 @@ def test_mouth_bag_is_a_closed_sack_behind_the_lips(face, landmarks):
     a, b = f[pair][keep], f[pair + 1][keep]
     adj = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(face.n_faces,) * 2)
     ncomp, label = connected_components(adj, directed=False)
-    assert ncomp == 2
     neck_face = face.corner_face[np.flatnonzero(np.isin(face.face_indices, face.boundary_loops[0]))[0]]
-    bag_faces = np.flatnonzero(label != label[neck_face])
+    head = face.face_components == face.face_components[neck_face]
+    assert len(np.unique(label[head])) == 2
+    bag_faces = np.flatnonzero(head & (label != label[neck_face]))
     off = face.face_offsets
     bag_pts = np.unique(np.concatenate([face.face_indices[off[i]:off[i + 1]] for i in bag_faces]))
     depth = face.points[bag_pts, 2].min()
@@ -242,3 +243,31 @@ def test_mouth_bag_is_a_closed_sack_behind_the_lips(face, landmarks):
     bag = face.points[bag_pts]
     assert np.abs(bag[:, 0]).max() < 4.0
     assert bag[:, 1].min() > face.points[:, 1].min() + 5.0
+
+
+def test_teeth_are_closed_rows_inside_the_bag(face, landmarks):
+    # Two closed, outward-facing rows, the upper above the seam and the lower
+    # below, inside the mouth bag (rays from them up and down meet the bag
+    # before anything else, and nothing intersects: test_no_self_intersections).
+    from facerig.closest import SurfaceLocator
+    comps = face.components
+    head = comps[face.boundary_loops[0][0]]
+    rows = [c for c in range(face.n_components) if c != head]
+    assert len(rows) == 2
+    seam_y = landmarks["mouth_corner_l"][1]
+    a = face.face_vector_areas()
+    cen = np.add.reduceat(face.points[face.face_indices], face.face_offsets[:-1]) / face.face_counts[:, None]
+    heights = []
+    for c in rows:
+        f = face.face_components == c
+        assert np.einsum("ij,ij->i", a[f], cen[f]).sum() > 0          # outward
+        heights.append(face.points[comps == c, 1].mean())
+    upper, lower = (rows[0], rows[1]) if heights[0] > heights[1] else (rows[1], rows[0])
+    assert face.points[comps == upper, 1].min() > seam_y > face.points[comps == lower, 1].max()
+    loc = SurfaceLocator(face, face.face_components == head)
+    for c, d in ((upper, [0.0, 1.0, 0.0]), (lower, [0.0, -1.0, 0.0])):
+        P = face.points[comps == c]
+        hit, _ = loc.cast(P, np.tile(d, (len(P), 1)))
+        assert hit.all()
+        # The lips' front is far in front of them: they are inside the mouth.
+        assert P[:, 2].max() < min(landmarks["upper_lip_center"][2], landmarks["lower_lip_center"][2]) - 0.5

@@ -245,6 +245,24 @@ def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
     assert np.allclose(pdist(P[idx]), pdist(rig.mesh.points[idx]), atol=1e-9 * rig.mesh.bounding_box_diagonal())
 
 
+def test_built_in_teeth_follow_skull_and_jaw(face):
+    # The built-in face's teeth are parts of their own no curve reaches: the
+    # upper row stays with the skull, the lower goes rigidly with the jaw.
+    m, held = face.mesh, face.binding.held
+    rows = np.unique(m.components[held])
+    assert len(rows) == 2
+    P = face.pose(jaw_open=1.0)
+    T = face.graph.get("jaw.transforms")
+    M = T[1] @ np.linalg.inv(T[0])
+    y = face.frame.to_local(m.points)[:, 1]
+    for c in rows:
+        ids = m.components == c
+        if y[ids].mean() > 0:
+            assert np.array_equal(P[ids], m.points[ids])
+        else:
+            assert np.allclose(P[ids], m.points[ids] @ M[:3, :3].T + M[:3, 3], atol=1e-12)
+
+
 def test_ict_mouth_parts_follow_the_bone_on_their_side(ict_rig):
     # ICT's gums, palate and tongue are one part: the upper gum and the palate
     # stay with the skull, the lower gum and the tongue go with the jaw, as in
