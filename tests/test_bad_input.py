@@ -63,7 +63,7 @@ def test_ply_face_naming_missing_point(tmp_path):
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
         "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
         "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n")
-    with pytest.raises(MeshError, match=r"f\.ply: .*(vertex index|missing point)"):
+    with pytest.raises(MeshError, match=r"f\.ply: face 0 refers to point 7, but the mesh has 3 points"):
         read_mesh(tmp_path / "f.ply")
 
 
@@ -425,7 +425,7 @@ def _tamper(saved_rig, value) -> None:
 
 def test_rig_npz_with_object_array_refused(saved_rig):
     _tamper(saved_rig, np.array([{"evil": 1}, None], dtype=object))
-    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays.*(pickle|Object)"):
+    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays: 'values/s\.x': dtype object is not plain numbers"):
         Rig.load(saved_rig)
 
 
@@ -437,7 +437,7 @@ def test_rig_npz_garbage(saved_rig):
 
 def test_rig_npz_array_of_wrong_type(saved_rig):
     _tamper(saved_rig, np.array(["a", "b"]))
-    with pytest.raises(FormatError, match=r"r\.rig\.json: graph value s\.x"):
+    with pytest.raises(FormatError, match=r"r\.rig\.json\.npz: cannot read arrays: 'values/s\.x': dtype <U1"):
         Rig.load(saved_rig)
 
 
@@ -501,9 +501,9 @@ def test_cli_bad_landmarks_file(capsys, tmp_path, face):
     write_mesh(tmp_path / "f.ply", face[0])
     (tmp_path / "lm.json").write_text('{"landmarks": ')
     code, err = cli(capsys, "build", str(tmp_path / "f.ply"), "--landmarks", str(tmp_path / "lm.json"),
-                    "--out", str(tmp_path / "r.json"))
+                    "--out", str(tmp_path / "r.rig.json"))
     assert code == 1 and "lm.json: invalid JSON at line 1" in err
-    assert not (tmp_path / "r.json").exists()
+    assert not (tmp_path / "r.rig.json").exists()
 
 
 def test_cli_unknown_output_extension_fails_before_posing(capsys, tmp_path, face_rig_file):
@@ -562,3 +562,29 @@ def test_300_random_poses_keep_memory_flat(face):
         last = points
     # 300 leaked copies of the posed points alone would be ~14 MB.
     assert current_rss_mb() - before < 3.0
+
+
+def test_swapped_mouth_corners_are_named(face):
+    from rigs.face import build
+    m, lm = face
+    swapped = dict(lm, mouth_corner_l=lm["mouth_corner_r"], mouth_corner_r=lm["mouth_corner_l"])
+    with pytest.raises(RigError, match="mouth corners look swapped.*exchange mouth_corner_l and mouth_corner_r"):
+        build(m, swapped)
+
+
+def test_swapped_corners_on_ict(ict_mesh, ict_landmarks):
+    from rigs.face import build
+    lm = dict(ict_landmarks, mouth_corner_l=ict_landmarks["mouth_corner_r"],
+              mouth_corner_r=ict_landmarks["mouth_corner_l"])
+    with pytest.raises(RigError, match="mouth corners look swapped"):
+        build(ict_mesh, lm)
+
+
+def test_a_face_turned_around_is_not_taken_for_swapped_corners(face):
+    # Rotating the head (here half a turn about y: it looks down -z) keeps left and right.
+    from rigs.face import build
+    m, lm = face
+    R = np.diag([-1.0, 1.0, -1.0])
+    rig = build(m.with_points(m.points @ R.T), {k: (np.asarray(v) @ R.T).tolist() for k, v in lm.items()},
+                contact=False, untangle=False)
+    assert np.abs(rig.pose(jaw_open=1.0) - rig.mesh.points).max() > 0

@@ -19,6 +19,7 @@ the other lip (or a lip's inner wall through its outer skin) back out, and
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from typing import Mapping
 
 import numpy as np
@@ -29,8 +30,8 @@ from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, held_jaw_w
 from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
-from facerig.errors import FormatError, RigError
-from facerig.graph import Graph, Node, Port, loading, register_node
+from facerig.errors import CurvenetError, FormatError, MeshError, RigError
+from facerig.graph import Graph, Node, Port, is_real_number, loading, register_node
 from facerig.mesh import PolyMesh
 from facerig.parametrize import Parametrization
 from facerig.remap import RemapNode, RemapSpline
@@ -213,6 +214,12 @@ class MouthPoser(Node):
         self.axes = np.stack([frame.x, frame.y, frame.z])
         self._weights = None
 
+    def rebase(self, rest_controls: np.ndarray) -> None:
+        """Take a new set of rest control points (after a structural edit of the net)."""
+        self.rest = np.asarray(rest_controls, float)
+        self.local = self.frame.to_local(self.rest)
+        self._weights = None
+
     def compute(self, transforms, **inputs) -> dict:
         w = {k: np.asarray(inputs[k]) for k in NET_REMAPS}
         # The weights change only when a map or remap is edited; a pose changes
@@ -235,8 +242,13 @@ class MouthPoser(Node):
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
+        net = _context(context)["curvenet"]
         with loading(cls.type_name):
-            return cls(arrays["rest"], MouthFrame.from_json(data["frame"]), arrays["rest_world"])
+            rest, rest_world = arrays["rest"], arrays["rest_world"]
+            if rest.shape != (net.n_points, 3) or rest_world.shape != (2, 4, 4):
+                raise FormatError(f"node type {cls.type_name}: rest {rest.shape} and rest_world "
+                                  f"{rest_world.shape} must have shapes ({net.n_points}, 3) and (2, 4, 4)")
+            return cls(rest, MouthFrame.from_json(data["frame"]), rest_world)
 
 
 @register_node
@@ -256,6 +268,9 @@ class FaceOutput(Node):
         self.rest = np.asarray(rest, float)
         self.held = np.asarray(held, bool)
         self.held_jaw = np.asarray(held_jaw, float)
+        if self.held.shape != (len(self.rest),) or self.held_jaw.shape != (len(self.rest),):
+            raise RigError(f"FaceOutput: held and held_jaw must have shape ({len(self.rest)},), got "
+                           f"{self.held.shape} and {self.held_jaw.shape}")
         # The mover keeps held points at rest, so only those following the jaw change.
         self._jaw = np.flatnonzero(self.held & (self.held_jaw > 0))
         self._jaw_rest = self.rest[self._jaw]
@@ -278,7 +293,8 @@ class FaceOutput(Node):
     @classmethod
     def from_json(cls, data, arrays, context=None):
         ctx = _context(context)
-        return cls(ctx["mesh"].points, ctx["binding"].held, arrays["held_jaw"])
+        with loading(cls.type_name):
+            return cls(ctx["mesh"].points, ctx["binding"].held, arrays["held_jaw"])
 
 
 def _jaw_driver(frame: MouthFrame) -> JawDriver:
@@ -294,7 +310,7 @@ class FaceRig(Rig):
 
     Build one with :func:`rigs.face.build`. Beyond :class:`facerig.Rig`:
     ``curvenet``, ``mesh``, ``parametrization``, ``set_net_weight``,
-    ``set_remap``, ``transfer``.
+    ``set_remap``, ``edit`` (structural net edits), ``transfer``.
     """
 
     def __init__(self, graph, controls, control_inputs, output, rest_points=None,
@@ -324,6 +340,50 @@ class FaceRig(Rig):
             self.curvenet.set_auto_smooth(map_name, point_id)
         else:
             self.curvenet.set_weight(map_name, point_id, value)
+        self._revision += 1
+        self.graph.set("net_maps.revision", self._revision)
+
+    @contextmanager
+    def edit(self):
+        """Edit the curvenet's points and curves on the built rig; on leaving, the rig follows.
+
+        The binding follows the net (numeric refactorization only: the
+        Laplacian, the trees and the symbolic analysis are kept), the Profile
+        Mover is re-framed on it and the poser takes the new rest points; every
+        weight, remap and control is kept, and the next pose uses the edited net.
+
+        Yields
+        ------
+        Curvenet
+            The rig's net, to edit (``add_points``, ``add_curve``, ``insert_point``, …).
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> spoke = rig.curvenet.curve("spoke0").points
+        >>> with rig.edit() as net:
+        ...     _ = net.insert_point("spoke0", 1, position=net.rest_positions[spoke[:2]].mean(0))
+        >>> rig.pose(smile_l=1.0).shape == rig.mesh.points.shape
+        True
+        """
+        version = self.curvenet.structure_version
+        try:
+            yield self.curvenet
+        finally:
+            if self.curvenet.structure_version != version:
+                self._follow_net()
+
+    def _follow_net(self) -> None:
+        binding = self.binding.update()
+        nodes = self.graph.nodes
+        nodes["poser"].rebase(self.curvenet.rest_positions)
+        old = nodes["mover"].mover
+        nodes["mover"].mover = ProfileMover(self.mesh, self.curvenet, binding=binding, cross=old.cross,
+                                            frame_density=old.frame_density)
+        if not np.array_equal(nodes["out"].held, binding.held):
+            nodes["out"].__init__(self.mesh.points, binding.held, _held_jaw(self.mesh, self.frame, binding.held))
         self._revision += 1
         self.graph.set("net_maps.revision", self._revision)
 
@@ -395,15 +455,31 @@ class FaceRig(Rig):
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
+        fr = data.get("face_rig") if isinstance(data, Mapping) else None
+        if not isinstance(fr, dict):
+            raise FormatError(f"field 'face_rig' must be an object, got {type(fr).__name__}")
+        meta = data.get("metadata")
+        if not isinstance(meta, dict) or not isinstance(meta.get("landmark_vertices"), dict):
+            raise FormatError("field 'metadata' must be an object with the 'landmark_vertices' of the rig")
+        for k in ("curvenet", "frame", "kappa", "density"):
+            if fr.get(k) is None:
+                raise FormatError(f"face rig file lacks 'face_rig.{k}'")
+        for k in ("kappa", "density"):
+            if not is_real_number(fr[k]) or not abs(fr[k]) < 1e300:
+                raise FormatError(f"field 'face_rig.{k}' must be a finite number, got {fr[k]!r}")
         try:
-            fr = data["face_rig"]
             mesh = PolyMesh(arrays["rest_points"], arrays["mesh_face_counts"], arrays["mesh_face_indices"])
-            net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
-            frame = MouthFrame.from_json(fr["frame"])
-            kappa, density = float(fr["kappa"]), float(fr["density"])
         except KeyError as e:
-            raise FormatError(f"face rig file lacks {e}") from None
-        binding = Binding(mesh, net, kappa=kappa, density=density)
+            raise FormatError(f"face rig file lacks the array {e}") from None
+        except MeshError as e:
+            raise FormatError(f"the rig's mesh (rest_points, mesh_face_counts, mesh_face_indices): {e}") from None
+        net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
+        frame = MouthFrame.from_json(fr["frame"])
+        kappa, density = float(fr["kappa"]), float(fr["density"])
+        try:
+            binding = Binding(mesh, net, kappa=kappa, density=density)
+        except CurvenetError as e:
+            raise FormatError(f"field 'face_rig': {e}") from None
         ctx = {"mesh": mesh, "curvenet": net, "binding": binding}
         base = Rig.from_json(data, arrays, ctx)
         for name, (src, keys) in NET_REMAPS.items():
@@ -421,6 +497,19 @@ def _add_remap(g: Graph, name: str, src: str, keys) -> None:
     g.connect(f"net_maps.{src}", f"{name}.x")
     g.set(f"{name}.spline", RemapSpline(keys))
     g.connect(f"{name}.y", f"poser.{name}")
+
+
+def _held_jaw(mesh: PolyMesh, frame: MouthFrame, held: np.ndarray) -> np.ndarray:
+    """How much each unreached point (teeth, gums, tongue) follows the jaw (0 skull … 1 jaw).
+
+    Unreached parts follow the bone on their side of the bite plane (the
+    seam's): lower teeth, gum and tongue the jaw, upper ones the skull, point
+    by point where one part spans both (ICT's gums and tongue), see
+    :func:`deformers.skin.held_jaw_weights`.
+    """
+    local = frame.to_local(mesh.points)
+    return held_jaw_weights(local[:, 1], local[:, 2], mesh.components, held, mesh.edge_graph,
+                            HELD_BAND * frame.half_width, HELD_FRONT * frame.half_width)
 
 
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
@@ -471,14 +560,8 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     g.add(RemapNode(), "gate")
     g.connect("parametrize.radial", "gate.x")
     g.set("gate.spline", RemapSpline(GATE_KEYS))
-    # Unreached parts follow the bone on their side of the bite plane (the
-    # seam's): lower teeth, gum and tongue the jaw, upper ones the skull,
-    # point by point where one part spans both (ICT's gums and tongue).
     held = binding.held
-    local = frame.to_local(mesh.points)
-    held_jaw = held_jaw_weights(local[:, 1], local[:, 2], mesh.components, held, mesh.edge_graph,
-                                HELD_BAND * frame.half_width, HELD_FRONT * frame.half_width)
-    g.add(FaceOutput(mesh.points, held, held_jaw), "out")
+    g.add(FaceOutput(mesh.points, held, _held_jaw(mesh, frame, held)), "out")
     g.connect("mover.points", "out.deformed")
     g.connect("gate.y", "out.gate")
     g.connect("jaw.transforms", "out.transforms")
