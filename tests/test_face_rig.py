@@ -245,6 +245,31 @@ def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
     assert np.allclose(pdist(P[idx]), pdist(rig.mesh.points[idx]), atol=1e-9 * rig.mesh.bounding_box_diagonal())
 
 
+def _skin_creases(rig, P):
+    from facerig.quality import new_creases
+    m = rig.mesh
+    return int(new_creases(m, P, m.face_components == m.components[rig.metadata["seam_upper"][0]]).sum())
+
+
+# Skin edges whose faces meet at > 60° in the pose but < 30° at rest. Before
+# the gate cut at the anchor only, the jaw weight blended over all of v, the
+# seam's v left the corners flat, the bag's roof went with the upper lip and
+# the anchor became an open arc on faces cut off at the chin, jaw_open 1 made
+# 38 / 10 / 3 / 28 of them (built-in, ICT, MakeHuman, MediaPipe) and the
+# library 40 / 58 / 11 / 107. ICT keeps 4 at jaw_open 1, where the inside of
+# each mouth corner (behind the seam, which no curve reaches) folds.
+CREASE_LIMITS = {"face": (2, 40), "ict_rig": (4, 45), "mediapipe_rig": (2, 40), "makehuman_rig": (2, 40)}
+
+
+@pytest.mark.parametrize("which", list(CREASE_LIMITS))
+def test_jaw_and_library_make_few_new_creases(which, request):
+    rig = request.getfixturevalue(which)
+    at_jaw, library = CREASE_LIMITS[which]
+    assert _skin_creases(rig, rig.pose(jaw_open=1.0)) <= at_jaw
+    counts = {e: _skin_creases(rig, rig.pose_expression(e)) for e in rig.expressions}
+    assert sum(counts.values()) <= library, counts
+
+
 def test_built_in_teeth_follow_skull_and_jaw(face):
     # The built-in face's teeth are parts of their own no curve reaches: the
     # upper row stays with the skull, the lower goes rigidly with the jaw.

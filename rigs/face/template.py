@@ -38,7 +38,7 @@ MAPS = ("u", "v", "radial", "depth")
 #: Seam fractions (−1 right corner … 1 left corner) where spokes start.
 SPOKE_FRACTIONS = (-0.6, -0.2, 0.2, 0.6)
 #: The exponent p of the seam's ``v`` profile ½ ± ½ (1 − f²)^p (see ``_author_maps``).
-V_PROFILE = 1.5
+V_PROFILE = 2.0
 #: ``depth`` where the bag's curves start, just inside the mouth: the lip
 #: controls fade with depth, so the bag's front follows them only in part.
 BAG_FRONT_DEPTH = 0.3
