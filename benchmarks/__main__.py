@@ -27,7 +27,8 @@ from .timing import machine, progress
 OTHERS = (("benchmarks.profile_mover", [], "profile_mover.md"),
           ("benchmarks.intersect", [], "intersect.md"),
           ("benchmarks.load", [], "load.md"),
-          ("benchmarks.view", [], "view.md"))
+          ("benchmarks.view", [], "view.md"),
+          ("benchmarks.defects", [], "defects.md"))
 BUDGET = 600.0
 
 
