@@ -270,6 +270,22 @@ def test_jaw_and_library_make_few_new_creases(which, request):
     assert sum(counts.values()) <= library, counts
 
 
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_mouth_interior_is_the_skin_behind_the_seam(which, request):
+    from rigs.face import LipSeam, mouth_interior
+    rig = request.getfixturevalue(which)
+    m, fr = rig.mesh, rig.frame
+    inside = mouth_interior(m, LipSeam(np.asarray(rig.metadata["seam_upper"]), np.asarray(rig.metadata["seam_lower"])))
+    cen = fr.to_local(np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None])
+    a = fr.half_width
+    assert inside.sum() > 100
+    # Behind the lips' front, within the mouth's width, between nose and chin.
+    lv = rig.metadata["landmark_vertices"]
+    front = fr.to_local(m.points[[lv["upper_lip_top"], lv["lower_lip_bottom"]]])[:, 2].max()
+    assert (cen[inside, 2] < front).all() and (np.abs(cen[inside, 0]) < 2.0 * a).all()
+    assert (cen[inside, 1] < fr.nose).all() and (cen[inside, 1] > -fr.chin - a).all()
+
+
 def test_built_in_teeth_follow_skull_and_jaw(face):
     # The built-in face's teeth are parts of their own no curve reaches: the
     # upper row stays with the skull, the lower goes rigidly with the jaw.

@@ -13,7 +13,8 @@ from facerig.io import read_json
 from facerig.mesh import PolyMesh
 
 from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
-from .seam import SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, open_mouth
+from .seam import (SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, mouth_interior,
+                   open_mouth)
 from .template import MAPS, MouthFrame, mouth_frame, refit_template
 
 LANDMARKS = ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_center",
@@ -233,4 +234,4 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
 
 __all__ = ["build", "load", "read_landmarks", "meters_per_unit", "UNITS", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",
            "find_lip_seam", "open_mouth", "refit_template", "mouth_frame", "LipSeam", "MouthFrame",
-           "landmark_vertices", "SEAM_LANDMARKS", "assemble"]
+           "landmark_vertices", "SEAM_LANDMARKS", "assemble", "mouth_interior"]

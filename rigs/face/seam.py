@@ -230,3 +230,44 @@ def check_mouth_open(mesh: PolyMesh, seam: LipSeam, forward: np.ndarray, width: 
                 "no mouth opening between upper_lip_center and lower_lip_center: the lip seam "
                 "encloses skin, not a mouth (is this a face with a mouth, and are the lip "
                 "landmarks on its seam?)")
+
+
+def mouth_interior(mesh: PolyMesh, seam: LipSeam) -> np.ndarray:
+    """The faces inside the mouth: skin the lip seam cuts off from the outer face.
+
+    Cut along the seam, the seam's part falls into the outer skin (its
+    largest piece) and, where the lips turn inward into a mouth bag, the
+    bag. Those are the faces to shade dark, as the inside of a mouth is.
+
+    Parameters
+    ----------
+    mesh : PolyMesh
+        The face, mouth opened (:func:`open_mouth`).
+    seam : LipSeam
+
+    Returns
+    -------
+    (F,) bool
+        True on the faces of the seam's part that the seam separates from
+        its largest piece (none for a face whose lips end at the seam).
+
+    Examples
+    --------
+    >>> from rigs import default_face, default_landmarks
+    >>> m = default_face(2000)
+    >>> inside = mouth_interior(m, find_lip_seam(m, default_landmarks(m)))
+    >>> 0 < int(inside.sum()) < m.n_faces // 4
+    True
+    """
+    from facerig.quality import edge_faces
+    part = mesh.face_components == mesh.components[seam.upper[0]]
+    edges, pairs = edge_faces(mesh, part)
+    n = mesh.n_points
+    cut = np.concatenate([np.minimum(s[:-1], s[1:]) * n + np.maximum(s[:-1], s[1:])
+                          for s in (np.asarray(seam.upper), np.asarray(seam.lower))])
+    keep = ~np.isin(edges[:, 0] * n + edges[:, 1], cut)
+    a, b = pairs[keep, 0], pairs[keep, 1]
+    G = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(mesh.n_faces, mesh.n_faces))
+    _, label = connected_components(G, directed=False)
+    pieces, size = np.unique(label[part], return_counts=True)
+    return part & (label != pieces[np.argmax(size)])
