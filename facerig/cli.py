@@ -1,4 +1,4 @@
-"""The ``facerig`` command: demo, build, pose, view, batch, info.
+"""The ``facerig`` command: demo, build, pose, fit, view, batch, info.
 
 Errors print one line to stderr and exit with status 1 (``--debug`` shows
 the traceback).
@@ -43,14 +43,14 @@ def _demo_face_name(args) -> str:
 
 
 def demo_face(args):
-    """The demo's mesh, landmarks and look: ICT-FaceKit's head, or the built-in face."""
+    """The demo's mesh, landmarks and material groups: ICT-FaceKit's head, or the built-in face
+    (which has no groups)."""
     from rigs import default_face, default_landmarks, ict_head
-    face = _demo_face_name(args)
-    if face == "ict":
+    if _demo_face_name(args) == "ict":
         head = ict_head()
-        return face, head.mesh, head.landmarks, (head.face_materials, head.material_names)
+        return head.mesh, head.landmarks, (head.face_materials, head.material_names)
     mesh = default_face(5000 if args.points is None else args.points)
-    return face, mesh, default_landmarks(mesh), (None, None)
+    return mesh, default_landmarks(mesh), (None, None)
 
 
 def mouth_region(rig) -> np.ndarray:
@@ -71,13 +71,13 @@ def cmd_demo(args) -> int:
 
     from .plot import mesh_look, plot_closeup, plot_map, plot_maps, plot_poses
     from .usd import write_animation
+    face = _demo_face_name(args)     # refuse bad options before anything is written
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    face = _demo_face_name(args)
     _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
               else f"[1/5] generating the built-in face ({args.points or 5000} points)")
-    face, mesh, landmarks, (materials, material_names) = demo_face(args)
+    mesh, landmarks, (materials, material_names) = demo_face(args)
     _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
     rig = build(mesh, landmarks)
     names = list(rig.expressions)
@@ -231,6 +231,30 @@ def cmd_pose(args) -> int:
     return 0
 
 
+def cmd_fit(args) -> int:
+    import json
+
+    from rigs.face import load
+
+    from .io import atomic_write, read_mesh
+    rig = load(args.rig)
+    target = read_mesh(args.target)
+    if target.n_points != rig.mesh.n_points:
+        raise FacerigError(f"{args.target}: {target.n_points} points, the rig's mesh has {rig.mesh.n_points}; "
+                           "a fit target needs the rig's connectivity")
+    controls = [c.strip() for c in args.controls.split(",") if c.strip()] if args.controls else None
+    r = rig.fit(target.points, controls=controls)
+    doc = {"format": "facerig.fit", "version": 1, "target": str(args.target), "values": r.values,
+           "residual": r.residual, "start_residual": r.start_residual, "error": r.error,
+           "evaluations": r.evaluations, "seconds": r.seconds}
+    with atomic_write(args.out, "w") as f:
+        json.dump(doc, f, indent=2)
+        f.write("\n")
+    _progress(f"fit {len(r.values)} controls in {r.seconds:.1f} s: residual {r.residual:.4g} "
+              f"(rest {r.start_residual:.4g}), error over moved points {r.error:.3f}; wrote {args.out}")
+    return 0
+
+
 def cmd_info(args) -> int:
     from rigs.face import load
     rig = load(args.rig)
@@ -360,6 +384,12 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--out", required=True, help=".usda/.usdc/.usd/.obj/.ply")
     q.add_argument("--force", action="store_true", help="replace a read-only output file")
     q.set_defaults(run=cmd_pose)
+    f = sub.add_parser("fit", help="fit a rig's controls to a target mesh of its connectivity")
+    f.add_argument("rig")
+    f.add_argument("--target", required=True, help="OBJ/PLY/USD mesh with the rig's points (a sculpt, a scan)")
+    f.add_argument("--controls", help="comma-separated controls to fit (default: all)")
+    f.add_argument("--out", required=True, help="JSON file for the fitted values and residual")
+    f.set_defaults(run=cmd_fit)
     v = sub.add_parser("view", help="pose a rig in the browser (needs the view extra: viser)")
     v.add_argument("rig", nargs="?", help="rig file (default: the built-in face)")
     v.add_argument("--expression")

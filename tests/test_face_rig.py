@@ -257,8 +257,10 @@ def _skin_creases(rig, P):
 # the anchor became an open arc on faces cut off at the chin, jaw_open 1 made
 # 38 / 10 / 3 / 28 of them (built-in, ICT, MakeHuman, MediaPipe) and the
 # library 40 / 58 / 11 / 107. ICT keeps 4 at jaw_open 1, where the inside of
-# each mouth corner (behind the seam, which no curve reaches) folds.
-CREASE_LIMITS = {"face": (2, 40), "ict_rig": (4, 45), "mediapipe_rig": (2, 40), "makehuman_rig": (2, 40)}
+# each mouth corner (behind the seam, which no curve reaches) folds, and over
+# its library the funnel's lips rolling out crease its sharp lip borders (20)
+# and the contact and untangle nodes add about 16 where they push or relax.
+CREASE_LIMITS = {"face": (2, 40), "ict_rig": (4, 80), "mediapipe_rig": (2, 40), "makehuman_rig": (2, 40)}
 
 
 @pytest.mark.parametrize("which", list(CREASE_LIMITS))
@@ -434,7 +436,7 @@ def test_rig_without_contact_ends_at_the_gated_mover(face):
     # The same graph up to the contact node: equal where contact does nothing,
     # different where it pushes lips apart.
     assert np.array_equal(bare.pose_expression("smile"), face.pose_expression("smile"))
-    assert not np.array_equal(bare.pose(funnel=1.0), face.pose(funnel=1.0))
+    assert not np.array_equal(bare.pose(mouth_close=1.0), face.pose(mouth_close=1.0))
     assert not {"contact", "untangle"} & set(bare.transfer(bare.mesh.points + 1.0).graph.nodes)
     # Either can go alone; the untangle node then reads the gated mover.
     solo = build(mesh, default_landmarks(mesh), contact=False)

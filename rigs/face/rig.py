@@ -43,14 +43,27 @@ LIP_CONTROLS = (
     "mouth_side", "smile_l", "smile_r", "frown_l", "frown_r", "pucker", "funnel",
     "upper_lip_raise_l", "upper_lip_raise_r", "lower_lip_depress_l", "lower_lip_depress_r",
     "lip_press", "lip_stretch_l", "lip_stretch_r", "lips_part",
+    "mouth_close", "roll_upper", "roll_lower", "shrug_upper", "shrug_lower",
+    "press_l", "press_r", "dimple_l", "dimple_r",
 )
+#: Controls that run both ways (−1 … 1); the others run 0 … 1.
+TWO_WAY = ("mouth_side", "roll_upper", "roll_lower")
 
 CONTROLS = [
     Control("jaw_open", 0.0, 0.0, 1.0, doc="open the jaw (about 20° at 1)"),
     Control("jaw_side", 0.0, -1.0, 1.0, doc="jaw to the character's left (+) or right (−)"),
     Control("jaw_forward", 0.0, -1.0, 1.0, doc="jaw forward (+) or back (−)"),
     Control("mouth_side", 0.0, -1.0, 1.0, doc="the whole mouth to the left (+) or right (−)"),
-    *[Control(n, 0.0, 0.0, 1.0) for n in LIP_CONTROLS[1:]],
+    *[Control(n, 0.0, 0.0, 1.0) for n in LIP_CONTROLS[1:15]],
+    Control("mouth_close", 0.0, 0.0, 1.0, doc="seal the lips over an open jaw (at 1 they undo a full jaw_open)"),
+    Control("roll_upper", 0.0, -1.0, 1.0, doc="roll the upper lip in over the teeth (+) or out (−)"),
+    Control("roll_lower", 0.0, -1.0, 1.0, doc="roll the lower lip in over the teeth (+) or out (−)"),
+    Control("shrug_upper", 0.0, 0.0, 1.0, doc="push the upper lip up and out"),
+    Control("shrug_lower", 0.0, 0.0, 1.0, doc="push the lower lip and chin pad up and out"),
+    Control("press_l", 0.0, 0.0, 1.0, doc="press the lips together on the left (press_l + press_r = lip_press)"),
+    Control("press_r", 0.0, 0.0, 1.0, doc="press the lips together on the right"),
+    Control("dimple_l", 0.0, 0.0, 1.0, doc="pull the left corner back into the cheek"),
+    Control("dimple_r", 0.0, 0.0, 1.0, doc="pull the right corner back into the cheek"),
 ]
 
 EXPRESSIONS = {
@@ -76,6 +89,7 @@ NET_REMAPS = {
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
+    "cheek_reach": ("radial", [(0.3, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
@@ -153,7 +167,12 @@ class Parametrize(Node):
 
 
 def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
-    """Per-control offsets (mouth frame) of each control point at control value 1."""
+    """Per-control offsets (mouth frame) of each control point at control value 1.
+
+    Every offset is a vector in mouth half widths times a weight read off the
+    net's remapped maps, so the same controls fit any face the template
+    refits onto. ``mouth_close`` is not here: it undoes the jaw, after skinning.
+    """
     ex, ey, ez = np.eye(3)
     # Lip controls move the lips, not the back of the mouth: they fade with depth.
     reach = w["lip_reach"] * w["surface"]
@@ -161,22 +180,46 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     # compressed at the corners (the borders meet the seam there), and a corner
     # pulled as far as the extent lies from it would fold the skin between.
     corner = w["corner_reach"] * w["surface"]
+    # A smile or a dimple carries the cheek with the corner, out past the
+    # extent, fading by the anchor (radial 2), where the gate cuts; faded by
+    # radial 1.4 it pinched the cheek into creases over a short band.
+    cheek = w["cheek_reach"] * w["surface"]
     L, R = w["side_l"] * corner, w["side_r"] * corner
-    U, D = w["upper"] * reach, (1 - w["upper"]) * reach
-    Uc, Dc = w["upper"] * corner, (1 - w["upper"]) * corner
-    press = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
+    CL, CR = w["side_l"] * cheek, w["side_r"] * cheek
+    up = w["upper"]
+    U, D = up * reach, (1 - up) * reach
+    Uc, Dc = up * corner, (1 - up) * corner
+    # 4 r (1 − r) of the lip reach: 0 on the seam and at the extent, 1 about
+    # the lip borders — where a lip turning out or rolling in moves most.
+    bump = 4.0 * w["lip_reach"] * (1.0 - w["lip_reach"])
+    press = bump
+    # How far toward the character's left a point is (0 right corner … 1 left),
+    # smooth, and the two sides summing to 1 everywhere.
+    left = 0.5 * (1.0 - w["side_r"]) + 0.5 * w["side_l"]
+    right = 1.0 - left
+    qx = q[:, 0:1] / a
     vec = lambda s, v: np.outer(s, v) * a  # noqa: E731
+    pressed = vec((D - U) * press, 0.12 * ey) - vec(reach, 0.08 * ez)
+    surf = w["surface"]
     return {
         "mouth_side": vec(reach, 0.35 * ex),
-        "smile_l": vec(L, [0.30, 0.28, -0.12]),
-        "smile_r": vec(R, [-0.30, 0.28, -0.12]),
+        # The corner goes up, out and well back into the cheek, taking the
+        # cheek and the nasolabial region with it; the lip centres lift and
+        # follow toward the smiling side.
+        "smile_l": vec(CL, [0.30, 0.32, -0.36]) + vec(reach * left, [0.04, 0.10, -0.08]),
+        "smile_r": vec(CR, [-0.30, 0.32, -0.36]) + vec(reach * right, [-0.04, 0.10, -0.08]),
         "frown_l": vec(L, [0.05, -0.28, 0.0]),
         "frown_r": vec(R, [-0.05, -0.28, 0.0]),
         "lip_stretch_l": vec(L, [0.35, 0.0, -0.05]),
         "lip_stretch_r": vec(R, [-0.35, 0.0, -0.05]),
         "pucker": vec(reach, 0.45 * ez) - 0.45 * reach[:, None] * q[:, 0:1] * ex
         - 0.2 * reach[:, None] * q[:, 1:2] * ey,
-        "funnel": vec(reach, 0.3 * ez) - 0.25 * reach[:, None] * q[:, 0:1] * ex + vec(U - D, 0.25 * ey),
+        # The funnel narrows the mouth and turns the lips out: the borders go
+        # out from the mouth and forward more than the seam, so the lips
+        # thicken instead of stretching thin over the teeth.
+        "funnel": -0.2 * a * corner[:, None] * qx * ex
+        + vec((U - D) * 0.15 + (up - (1 - up)) * bump * surf * 0.2, ey)
+        + vec(0.22 * corner + 0.12 * bump * surf - 0.12 * reach * (1 - bump) * (1 - qx[:, 0] ** 2).clip(0), ez),
         # Raising or depressing one side lifts the corner region too: wide reach.
         "upper_lip_raise_l": vec(Uc * w["side_l"], [0.0, 0.35, 0.05]),
         "upper_lip_raise_r": vec(Uc * w["side_r"], [0.0, 0.35, 0.05]),
@@ -185,8 +228,21 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
         # Pressed lips thin toward their contact line, which stays put (the lips
         # touch at rest: moving the seam would drive one through the other),
         # and go back a little; the bump is 0 on the seam and at the extent.
-        "lip_press": vec((D - U) * press, 0.12 * ey) - vec(reach, 0.08 * ez),
+        "lip_press": pressed,
+        "press_l": pressed * left[:, None],
+        "press_r": pressed * right[:, None],
         "lips_part": vec(U - D, 0.12 * ey),
+        # A lip rolling in turns about its root: the seam goes back into the
+        # mouth, the border comes down (up, for the lower lip) over it.
+        "roll_upper": vec(U * (1 - bump), [0.0, 0.05, -0.22]) + vec(up * bump * surf, [0.0, -0.14, -0.10]),
+        "roll_lower": vec(D * (1 - bump), [0.0, -0.05, -0.22]) + vec((1 - up) * bump * surf, [0.0, 0.14, -0.10]),
+        "shrug_upper": vec(Uc, [0.0, 0.12, 0.10]),
+        # The lower shrug is the chin pad pushing the lower lip up and out; it
+        # carries the upper lip with it at the seam, so the lips do not drive into
+        # each other at the seam.
+        "shrug_lower": vec((1 - up) * cheek + U, [0.0, 0.12, 0.08]),
+        "dimple_l": vec(CL, [0.10, 0.02, -0.22]),
+        "dimple_r": vec(CR, [-0.10, 0.02, -0.22]),
     }
 
 
@@ -205,11 +261,15 @@ class MouthPoser(Node):
               **{c: Port("float", 0.0) for c in LIP_CONTROLS}}
     outputs = {"control_points": Port("points")}
 
-    def __init__(self, rest_controls: np.ndarray, frame: MouthFrame, rest_world: np.ndarray):
+    def __init__(self, rest_controls: np.ndarray, frame: MouthFrame, rest_world: np.ndarray,
+                 open_world: np.ndarray | None = None):
         super().__init__()
         self.rest = np.asarray(rest_controls, float)
         self.frame = frame
         self.rest_world = np.asarray(rest_world, float)
+        # The jaw's transforms at jaw_open = 1: mouth_close undoes them on the lips.
+        self.open_world = np.asarray(open_world if open_world is not None
+                                     else _jaw_driver(frame).transforms(1.0, 0.0, 0.0), float)
         self.local = frame.to_local(self.rest)
         self.axes = np.stack([frame.x, frame.y, frame.z])
         self._weights = None
@@ -226,19 +286,31 @@ class MouthPoser(Node):
         # only control values, so the per-control offsets are kept between poses.
         if self._weights is None or any(not np.array_equal(w[k], self._weights[k]) for k in NET_REMAPS):
             basis = _offset_basis(self.local, self.frame.half_width, w)
-            self._basis = np.stack([basis[c] @ self.axes for c in LIP_CONTROLS])
+            zero = np.zeros_like(self.rest)
+            self._basis = np.stack([basis[c] @ self.axes if c in basis else zero for c in LIP_CONTROLS])
             jw = np.clip(w["jaw_weight"] * w["jaw_reach"], 0.0, 1.0)
             self._skin = SkinWeights.from_dense(np.stack([1 - jw, jw], axis=1))
+            # Sealing the lips: the rest net minus where a full jaw_open takes it,
+            # on the lips and corners (fading by the extent), added after the
+            # jaw, so at jaw_open = mouth_close = 1 the lips are back together.
+            opened = skin(self.rest, self._skin, self.rest_world, self.open_world)
+            seal = np.clip(w["corner_reach"] * w["surface"], 0.0, 1.0)
+            self._close = (self.rest - opened) * seal[:, None]
             self._weights = w
         values = np.array([float(inputs[c]) for c in LIP_CONTROLS])
         lipped = self.rest + np.tensordot(values, self._basis, axes=1)
-        return {"control_points": skin(lipped, self._skin, self.rest_world, transforms)}
+        out = skin(lipped, self._skin, self.rest_world, transforms)
+        close = float(inputs["mouth_close"])
+        if close != 0.0:
+            out = out + close * self._close
+        return {"control_points": out}
 
     def to_json(self, arrays):
         arrays["rest"] = self.rest
         arrays["rest_world"] = self.rest_world
+        arrays["open_world"] = self.open_world
         return {"rest": {"$array": "rest"}, "rest_world": {"$array": "rest_world"},
-                "frame": self.frame.to_json()}
+                "open_world": {"$array": "open_world"}, "frame": self.frame.to_json()}
 
     @classmethod
     def from_json(cls, data, arrays, context=None):
@@ -248,7 +320,12 @@ class MouthPoser(Node):
             if rest.shape != (net.n_points, 3) or rest_world.shape != (2, 4, 4):
                 raise FormatError(f"node type {cls.type_name}: rest {rest.shape} and rest_world "
                                   f"{rest_world.shape} must have shapes ({net.n_points}, 3) and (2, 4, 4)")
-            return cls(rest, MouthFrame.from_json(data["frame"]), rest_world)
+            # Rigs saved before mouth_close existed rebuild the open jaw from the frame.
+            open_world = arrays["open_world"] if "open_world" in arrays else None
+            if open_world is not None and open_world.shape != (2, 4, 4):
+                raise FormatError(f"node type {cls.type_name}: open_world {open_world.shape} must have "
+                                  "shape (2, 4, 4)")
+            return cls(rest, MouthFrame.from_json(data["frame"]), rest_world, open_world)
 
 
 @register_node
@@ -334,6 +411,147 @@ class FaceRig(Rig):
         return Parametrization(maps, list(self.binding.unreached),
                                {m: res[:, k] for k, m in enumerate(MAPS)}, self.binding)
 
+    @property
+    def arkit_expressions(self) -> dict[str, dict[str, float]]:
+        """ARKit shape → control values: each ARKit mouth and jaw shape is a named expression.
+
+        A shape ARKit defines on top of another poses that one too
+        (``mouthClose``: the lips sealed over ``jawOpen``).
+
+        They pose through :meth:`pose_expression` (ARKit's or Live Link Face's
+        spelling) but are not in :attr:`expressions`, the rig's own library,
+        which pictures and exports iterate.
+        """
+        from .arkit import ARKIT, arkit_expression
+        out = {k: arkit_expression(k) for k in ARKIT}
+        return {k: v for k, v in out.items() if all(c in self.controls for c in v)}
+
+    def pose_expression(self, name: str) -> np.ndarray:
+        """The posed points of a library expression or an ARKit shape at weight 1.
+
+        Parameters
+        ----------
+        name : str
+            A name in :attr:`expressions`, or an ARKit mouth / jaw shape
+            (``mouthSmile_L`` or ``MouthSmileLeft``).
+
+        Returns
+        -------
+        (N, 3) array
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> bool((rig.pose_expression("MouthSmileLeft") == rig.pose(smile_l=1.0)).all())
+        True
+        """
+        if name in self._expressions:
+            return super().pose_expression(name)
+        from .arkit import canonical_name
+        shape = canonical_name(name) if isinstance(name, str) else None
+        arkit = self.arkit_expressions
+        if shape not in arkit:
+            raise RigError(f"unknown expression {name!r}; expressions: {', '.join(self._expressions)}; "
+                           f"or an ARKit shape: {', '.join(arkit)}")
+        return self.pose(**arkit[shape])
+
+    def pose_arkit(self, weights: Mapping[str, float]) -> np.ndarray:
+        """The posed points for a frame of ARKit blendshape weights (others ignored).
+
+        Each shape's controls are blended linearly by its weight and clipped
+        to the control ranges (:func:`rigs.face.arkit.arkit_controls`).
+
+        Parameters
+        ----------
+        weights : mapping of str to float
+            ARKit shape (either spelling) → weight.
+
+        Returns
+        -------
+        (N, 3) array
+        """
+        from .arkit import ARKIT, arkit_controls
+        ranges = {n: (c.min, c.max) for n, c in self.controls.items()}
+        return self.pose(**arkit_controls(weights, ARKIT, ranges))
+
+    def net_points(self) -> np.ndarray:
+        """The curvenet's control points in the current pose, correctives included."""
+        port = "corrective.control_points" if "corrective" in self.graph.nodes else "poser.control_points"
+        return np.asarray(self.graph.get(port))
+
+    @property
+    def correctives(self) -> dict[str, list[float]]:
+        """Control → the values it has curvenet correctives keyed at."""
+        node = self.graph.nodes.get("corrective")
+        return {c: [v for v, _ in ks] for c, ks in node.keys.items()} if node is not None else {}
+
+    def add_corrective(self, control: str, sculpt_points, value: float = 1.0) -> None:
+        """Key a curvenet corrective: at ``control = value`` the net lies on the sculpt.
+
+        The curvenet's points on the sculpt (:meth:`Curvenet.points_on`) minus
+        the posed net at ``control = value`` (other controls at defaults,
+        before correctives) are stored in the posed net's local frames (see
+        :mod:`rigs.face.corrective`) and blended by the control's value: 0 at
+        its default, piecewise linear between keys, held beyond the last. A
+        key at the same control and value is replaced. Saved with the rig and
+        kept by :meth:`transfer`.
+
+        Parameters
+        ----------
+        control : str
+        sculpt_points : (N, 3) array
+            A sculpt of the rig's mesh (same connectivity).
+        value : float
+            The control value the sculpt is the pose of (not its default).
+
+        Raises
+        ------
+        RigError
+            For an unknown control, a value out of range or at the default,
+            or a sculpt of the wrong shape.
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)), contact=False, untangle=False)
+        >>> sculpt = rig.mesh.points + [0.0, 0.1, 0.0]
+        >>> rig.add_corrective("smile_l", sculpt, 1.0); rig.correctives
+        {'smile_l': [1.0]}
+        >>> _ = rig.pose(smile_l=1.0)
+        >>> bool(abs(rig.net_points() - rig.curvenet.points_on(sculpt)).max() < 1e-12)
+        True
+        """
+        from .corrective import insert_node
+        c = self._control(control)
+        value = c.check(value)
+        if value == c.default:
+            raise RigError(f"add_corrective: {control!r} at its default ({value}) poses nothing to correct")
+        X = np.asarray(sculpt_points, dtype=float)
+        if X.shape != (self.mesh.n_points, 3) or not np.isfinite(X).all():
+            raise RigError(f"add_corrective: the sculpt must be ({self.mesh.n_points}, 3) finite points, "
+                           f"got shape {X.shape}")
+        node = insert_node(self)
+        self.pose(**{control: value})
+        posed = np.asarray(self.graph.get("poser.control_points"))
+        node.set_key(control, value, node.local_offsets(posed, self.curvenet.points_on(X)))
+        self._drive_corrective(control)
+
+    def _drive_corrective(self, control: str) -> None:
+        """Route ``control`` to the corrective node too, and tell the graph its keys changed."""
+        port = f"corrective.{control}"
+        if port not in self._inputs.get(control, ()):
+            self._inputs[control] = (*self._inputs.get(control, ()), port)
+            self.graph.set(port, self.get(control))
+        self.graph.set("corrective.revision", self.graph.get("corrective.revision") + 1)
+
+    def _fit_output(self) -> str:
+        # The gated mover: smooth in the controls and a sixth of a full pose's
+        # cost; the contact and untangle clean-ups only undo collisions.
+        return "out.points" if "out" in self.graph.nodes else self.output
+
     def set_net_weight(self, map_name: str, point_id: int, value: float | None) -> None:
         """Edit a curvenet weight (``None`` = auto-smooth); re-solves without refactorizing."""
         if value is None:
@@ -379,6 +597,9 @@ class FaceRig(Rig):
         binding = self.binding.update()
         nodes = self.graph.nodes
         nodes["poser"].rebase(self.curvenet.rest_positions)
+        if "corrective" in nodes:
+            nodes["corrective"].rebase(self.curvenet.rest_positions)
+            self.graph.set("corrective.revision", self.graph.get("corrective.revision") + 1)
         old = nodes["mover"].mover
         nodes["mover"].mover = ProfileMover(self.mesh, self.curvenet, binding=binding, cross=old.cross,
                                             frame_density=old.frame_density)
@@ -399,7 +620,7 @@ class FaceRig(Rig):
 
     def curve_polylines(self) -> list[np.ndarray]:
         """The curvenet in its current pose, as dense polylines (its samples, per curve)."""
-        samples = self.binding.S @ np.asarray(self.graph.get("poser.control_points"))
+        samples = self.binding.S @ self.net_points()
         return [samples[s] for s in self.binding.raster.slices]
 
     def remap(self, name: str) -> RemapSpline:
@@ -440,6 +661,13 @@ class FaceRig(Rig):
                        contact="contact" in self.graph.nodes, untangle="untangle" in self.graph.nodes)
         for name in (*NET_REMAPS, "gate"):
             rig.set_remap(name, self.remap(name))
+        if "corrective" in self.graph.nodes:
+            from .corrective import insert_node
+            node = insert_node(rig)
+            for control, ks in self.graph.nodes["corrective"].keys.items():
+                for value, off in ks:
+                    node.set_key(control, value, off)
+                rig._drive_corrective(control)
         return rig
 
     # -- files --------------------------------------------------------------
@@ -551,7 +779,7 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     for m in MAPS:
         g.connect(f"net_maps.{m}", f"parametrize.net_{m}")
     g.add(JawNode(driver), "jaw")
-    g.add(MouthPoser(net.rest_positions, frame, rest_world), "poser")
+    g.add(MouthPoser(net.rest_positions, frame, rest_world, driver.transforms(1.0, 0.0, 0.0)), "poser")
     g.connect("jaw.transforms", "poser.transforms")
     for name, (src, keys) in NET_REMAPS.items():
         _add_remap(g, name, src, keys)
