@@ -121,11 +121,13 @@ def measure() -> dict:
     return {"rows": rows}
 
 
-#: The same measures at commit 3649c46, before this work (``defects_before.json``).
-BEFORE = RESULTS / "defects_before.json"
+#: The same measures before this work: at commit 3649c46, and at main 2226583
+#: (which had new expressions and a new smile), as (label, file).
+BEFORE = (("commit 3649c46", RESULTS / "defects_before.json"),
+          ("main 2226583, with its new expressions", RESULTS / "defects_before_main.json"))
 
 
-def markdown(res: dict, before: dict | None = None) -> str:
+def markdown(res: dict, before: list | None = None) -> str:
     lines = ["## Face defects", "",
              f"Machine: `os.cpu_count()` = {machine()['cpu_count']}. New creases = skin edges whose two "
              "faces meet at more than 60° in the pose but under 30° at rest (`facerig.quality.new_creases`), "
@@ -136,17 +138,15 @@ def markdown(res: dict, before: dict | None = None) -> str:
              "| mesh | jaw_open 1: mover | jaw_open 1: rig | library: mover | library: rig | worst expression "
              "| mirror error (%) |",
              "|---|---:|---:|---:|---:|---|---:|"]
-    old = {r["mesh"]: r for r in (before or {}).get("rows", [])}
-    for r in res["rows"]:
-        lines.append(f"| {r['mesh']} | {r['jaw_mover']} | {r['jaw']} | {r['library_mover']} | {r['library']} "
-                     f"| {r['worst'][0]} ({r['worst'][1]}) | {r['symmetry']:.3f} |")
-    if old:
-        lines += ["", "Before (commit 3649c46, the same measures; `benchmarks/results/defects_before.json`):", "",
-                  lines[4], lines[5]]
-        for r in old.values():
-            lines.append(f"| {r['mesh']} | {r['jaw_mover']} | {r['jaw']} | {r['library_mover']} | {r['library']} "
-                         f"| {r['worst'][0]} ({r['worst'][1]}) | {r['symmetry']:.3f} |")
-    for label, rows in (("", res["rows"]), ("Before: ", list(old.values()))):
+    row = lambda r: (f"| {r['mesh']} | {r['jaw_mover']} | {r['jaw']} | {r['library_mover']} | "  # noqa: E731
+                     f"{r['library']} | {r['worst'][0]} ({r['worst'][1]}) | {r['symmetry']:.3f} |")
+    lines += [row(r) for r in res["rows"]]
+    first = []
+    for label, data, path in before or []:
+        lines += ["", f"Before ({label}; the same measures, `benchmarks/results/{path}`):", "", lines[4], lines[5]]
+        lines += [row(r) for r in data["rows"]]
+        first = first or data["rows"]
+    for label, rows in (("", res["rows"]), ("Before: ", first)):
         g = next((r["gums"] for r in rows if r.get("gums")), None)
         if g:
             lines += ["", label + "ICT's mouth parts (teeth, gums, palate, tongue: "
@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     res = measure()
     with atomic_write(RESULTS / "defects.json", "w") as f:
         json.dump(res, f, indent=1)
-    before = json.loads(BEFORE.read_text()) if BEFORE.exists() else None
+    before = [(label, json.loads(f.read_text()), f.name) for label, f in BEFORE if f.exists()]
     text = markdown(res, before)
     with atomic_write(RESULTS / "defects.md", "w") as f:
         f.write(text)
