@@ -85,6 +85,7 @@ EXPRESSIONS = {
 
 #: The default remap splines: (node name, the net map it reads, keys).
 NET_REMAPS = {
+    # Over all of v: a step over 0.2–0.8 concentrated the lips' shear at the corners.
     "jaw_weight": ("v", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
@@ -95,6 +96,9 @@ NET_REMAPS = {
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
     "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
+#: The gate cuts the mover's far field at the anchor loop only: beyond it
+#: ``radial`` is 2, and a gate falling from 1.5 cut skin under the chin that
+#: the jaw still moves, creasing it.
 GATE_KEYS = [(1.97, 1.0, "smooth"), (2.0, 0.0, "smooth")]
 #: Half the height (mouth half widths) over which a held part spanning the
 #: bite plane blends from the jaw to the skull.
