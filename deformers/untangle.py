@@ -8,7 +8,9 @@ rest (:func:`facerig.intersect.triangle_pairs`, on the triangles the pose
 moved), and smooths the pose's displacement on their points and one ring
 around: each round moves a point's displacement half-way to the mean of its
 neighbours' (damped Jacobi on the graph Laplacian), then tests the
-triangles it moved again. Where a round makes no progress the region grows
+triangles it moved again (:class:`facerig.intersect.MovingPairs`: against
+grids of the pose built once, the unmoved skin's answers kept; the same
+pairs as testing everything afresh). Where a round makes no progress the region grows
 by a ring instead, since a local fixed point holds it. It stops when nothing
 new crosses, or after ``patience`` rounds without a new best, and returns the
 round with the fewest new crossings: never worse than the pose. Each round
@@ -50,7 +52,7 @@ from scipy.spatial import cKDTree
 
 from facerig.errors import RigError
 from facerig.graph import Node, Port, context_mesh, loading, register_node
-from facerig.intersect import MovingPairs, incidence, touching, triangle_pairs
+from facerig.intersect import MovingPairs, changed_points, incidence, touching, triangle_pairs
 from facerig.mesh import PolyMesh
 
 
@@ -170,7 +172,7 @@ class Untangle:
     def _moved(self, P) -> np.ndarray:
         """Triangles with a point off its rest position: only those can cross anew."""
         out = np.zeros(len(self.tri), dtype=bool)
-        touching(np.flatnonzero((P != self.rest).any(axis=1)), self._ptr, self._tris, out)
+        touching(changed_points(P, self.rest), self._ptr, self._tris, out)
         return out
 
     def _new(self, P, active) -> np.ndarray:
@@ -219,7 +221,7 @@ class Untangle:
             return P
         D = P - self.rest
         # The rounds re-test only what they move: pairs of unmoved triangles keep their answer.
-        tester = MovingPairs(self.rest + D, self.tri)
+        tester = MovingPairs(self.rest + D, self.tri, (self._ptr, self._tris))
         region = np.zeros(len(P), dtype=bool)
         left = np.inf
         # Scored as the faces crossing now that did not at rest.
