@@ -29,7 +29,8 @@ OTHERS = (("benchmarks.profile_mover", [], "profile_mover.md"),
           ("benchmarks.load", [], "load.md"),
           ("benchmarks.view", [], "view.md"),
           ("benchmarks.batch", [], "batch.md"),
-          ("benchmarks.structural", ["--sizes", "ict,100000,400000"], "structural.md"))
+          ("benchmarks.structural", ["--sizes", "ict,100000,400000"], "structural.md"),
+          ("benchmarks.defects", [], "defects.md"))
 BUDGET = 600.0
 
 

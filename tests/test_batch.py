@@ -130,7 +130,8 @@ def test_bad_character_fails_alone(project, client, tmp_path, capsys):
 
 
 def test_killed_worker_still_gives_complete_outputs(project, client, tmp_path):
-    names = ["smile", "ah", "oo", "frown", "ee", "funnel", "sneer", "snarl"] * 8
+    # Long enough that a worker is still posing when it is killed (a pose takes ~5 ms).
+    names = ["smile", "ah", "oo", "frown", "ee", "funnel", "sneer", "snarl"] * 24
     jobs = read_jobs(jobs_file(project, [{"name": "saved", "rig": "saved.rig.json"}],
                                [{"name": "long", "expressions": names}], "jobs_kill.json"))
     pids = client.run(os.getpid)  # worker address -> process id

@@ -8,18 +8,12 @@ from facerig.solver import SparseCholesky
 from facerig.remap import RemapSpline
 from rigs import default_face, default_landmarks
 from rigs.face import EXPRESSIONS, build, find_lip_seam, load
+from rigs.face.rig import NET_REMAPS
 
 
 @pytest.fixture(scope="module")
-def face():
-    mesh = default_face(3000)
-    return build(mesh, default_landmarks(mesh))
-
-
-@pytest.fixture(scope="module")
-def ict_rig(ict_mesh):
-    from tests.conftest import asset
-    return build(ict_mesh, asset("ict_facekit", "landmarks.json"))
+def face(default_rig):
+    return default_rig
 
 
 def _above_nose(rig):
@@ -70,6 +64,57 @@ def test_smile_mirror_symmetry(face):
     assert err <= 0.01 * np.linalg.norm(dl, axis=1).max()
 
 
+MIRRORED = [({"smile_l": 1.0}, {"smile_r": 1.0}), ({"frown_l": 1.0}, {"frown_r": 1.0}),
+            ({"upper_lip_raise_l": 1.0}, {"upper_lip_raise_r": 1.0}),
+            ({"lower_lip_depress_l": 1.0}, {"lower_lip_depress_r": 1.0}),
+            ({"lip_stretch_l": 1.0}, {"lip_stretch_r": 1.0}),
+            ({"jaw_side": 1.0, "jaw_open": 0.2}, {"jaw_side": -1.0, "jaw_open": 0.2}),
+            ({"mouth_side": 1.0}, {"mouth_side": -1.0})]
+
+
+@pytest.fixture(scope="module")
+def ict_mirrored_rig(ict_mesh):
+    # ICT made exactly symmetric (its points are mirrored to 0.03 cm): a
+    # gum-and-tongue point 0.03 cm off its mirror image shifts the jaw split
+    # of that part by up to 0.08, the rest of the rig does not see it.
+    from facerig.quality import mirror_partner
+    from tests.conftest import asset
+    m = ict_mesh
+    P = np.asarray(m.points)
+    sym = P.copy()
+    for c in range(m.n_components):
+        # Each part is its own mirror image, or the mirror of another (the eyes).
+        ids = np.flatnonzero(m.components == c)
+        own = mirror_partner(P[ids], 0.05)
+        src = ids[own] if (own >= 0).all() else mirror_partner(P, 0.05)[ids]
+        assert (src >= 0).all()
+        left = P[ids, 0] < 0
+        sym[ids[left]] = P[src[left]] * [-1.0, 1.0, 1.0]
+    sym[np.abs(sym[:, 0]) < 1e-6, 0] = 0.0
+    return build(m.with_points(sym), asset("ict_facekit", "landmarks.json"))
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig", "ict_mirrored_rig", "mediapipe_rig", "makehuman_rig"])
+def test_left_controls_mirror_right_ones(which, request):
+    # A mirror-symmetric mesh (ICT's to 0.03 cm) with mirrored landmarks: the
+    # refit net, its samples and so the rig are mirror symmetric. Before, the
+    # bag's points were rooted off the plane, the loops' samples started at the
+    # right corner, neighbouring points merged in creation order, and spokes
+    # down the middle bound each sample to one side: smile_l mirrored missed
+    # smile_r by 2.1 % of the motion on ICT.
+    from facerig.quality import mirror_error, mirror_partner
+    rig = request.getfixturevalue(which)
+    fr = rig.frame
+    rest = fr.to_local(rig.mesh.points)
+    partner = mirror_partner(rest, 1e-3 * fr.half_width)
+    assert (partner >= 0).mean() > 0.99
+    for left, right in MIRRORED:
+        if which == "ict_rig" and "jaw_side" in left:
+            continue        # the jaw's split of ICT's gums sees its 0.03 cm asymmetry
+        err = mirror_error(rest, fr.to_local(rig.pose(**left)), fr.to_local(rig.pose(**right)), partner)
+        assert err <= 1e-3, (left, err)
+
+
 def test_expression_library(face):
     assert len(face.expressions) >= 12
     for name in ("neutral", "smile", "frown", "ah", "oo", "ee", "funnel", "sneer", "snarl",
@@ -111,7 +156,7 @@ def test_weight_and_remap_edits_do_not_refactorize(face):
     assert stats["jaw_weight"]["computes"] == 1
     assert not np.allclose(remapped, base) and not np.allclose(edited, base)
     assert SparseCholesky.factorizations == before
-    face.set_remap("jaw_weight", RemapSpline([(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]))
+    face.set_remap("jaw_weight", RemapSpline(NET_REMAPS["jaw_weight"][1]))
     assert np.array_equal(face.pose(jaw_open=1.0), base)
 
 
@@ -200,6 +245,96 @@ def test_ict_unreached_parts_held_and_teeth_follow_jaw(ict_rig):
     assert np.allclose(pdist(P[idx]), pdist(rig.mesh.points[idx]), atol=1e-9 * rig.mesh.bounding_box_diagonal())
 
 
+def _skin_creases(rig, P):
+    from facerig.quality import new_creases
+    m = rig.mesh
+    return int(new_creases(m, P, m.face_components == m.components[rig.metadata["seam_upper"][0]]).sum())
+
+
+# Skin edges whose faces meet at > 60° in the pose but < 30° at rest. Before
+# the gate cut at the anchor only, the jaw weight blended over all of v, the
+# seam's v left the corners flat, the bag's roof went with the upper lip and
+# the anchor became an open arc on faces cut off at the chin, jaw_open 1 made
+# 38 / 10 / 3 / 28 of them (built-in, ICT, MakeHuman, MediaPipe) and the
+# library 40 / 58 / 11 / 107. ICT keeps 4 at jaw_open 1, where the inside of
+# each mouth corner (behind the seam, which no curve reaches) folds, and over
+# its library the funnel's lips rolling out crease its sharp lip borders (20)
+# and the contact and untangle nodes add about 16 where they push or relax.
+CREASE_LIMITS = {"face": (2, 40), "ict_rig": (4, 80), "mediapipe_rig": (2, 40), "makehuman_rig": (2, 40)}
+
+
+@pytest.mark.parametrize("which", list(CREASE_LIMITS))
+def test_jaw_and_library_make_few_new_creases(which, request):
+    rig = request.getfixturevalue(which)
+    at_jaw, library = CREASE_LIMITS[which]
+    assert _skin_creases(rig, rig.pose(jaw_open=1.0)) <= at_jaw
+    counts = {e: _skin_creases(rig, rig.pose_expression(e)) for e in rig.expressions}
+    assert sum(counts.values()) <= library, counts
+
+
+@pytest.mark.parametrize("which", ["face", "ict_rig"])
+def test_mouth_interior_is_the_skin_behind_the_seam(which, request):
+    from rigs.face import LipSeam, mouth_interior
+    rig = request.getfixturevalue(which)
+    m, fr = rig.mesh, rig.frame
+    inside = mouth_interior(m, LipSeam(np.asarray(rig.metadata["seam_upper"]), np.asarray(rig.metadata["seam_lower"])))
+    cen = fr.to_local(np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None])
+    a = fr.half_width
+    assert inside.sum() > 100
+    # Behind the lips' front, within the mouth's width, between nose and chin.
+    lv = rig.metadata["landmark_vertices"]
+    front = fr.to_local(m.points[[lv["upper_lip_top"], lv["lower_lip_bottom"]]])[:, 2].max()
+    assert (cen[inside, 2] < front).all() and (np.abs(cen[inside, 0]) < 2.0 * a).all()
+    assert (cen[inside, 1] < fr.nose).all() and (cen[inside, 1] > -fr.chin - a).all()
+
+
+def test_built_in_teeth_follow_skull_and_jaw(face):
+    # The built-in face's teeth are parts of their own no curve reaches: the
+    # upper row stays with the skull, the lower goes rigidly with the jaw.
+    m, held = face.mesh, face.binding.held
+    rows = np.unique(m.components[held])
+    assert len(rows) == 2
+    P = face.pose(jaw_open=1.0)
+    T = face.graph.get("jaw.transforms")
+    M = T[1] @ np.linalg.inv(T[0])
+    y = face.frame.to_local(m.points)[:, 1]
+    for c in rows:
+        ids = m.components == c
+        if y[ids].mean() > 0:
+            assert np.array_equal(P[ids], m.points[ids])
+        else:
+            assert np.allclose(P[ids], m.points[ids] @ M[:3, :3].T + M[:3, 3], atol=1e-12)
+
+
+def test_ict_mouth_parts_follow_the_bone_on_their_side(ict_rig):
+    # ICT's gums, palate and tongue are one part: the upper gum and the palate
+    # stay with the skull, the lower gum and the tongue go with the jaw, as in
+    # ICT's own jawOpen sculpt.
+    from facerig.io import read_mesh
+    from tests.conftest import asset
+    rig = ict_rig
+    sculpt = read_mesh(asset("ict_facekit", "jawOpen.obj")).points
+    m, held = rig.mesh, rig.binding.held
+    loc = rig.frame.to_local(m.points)
+    mouth = held & (np.abs(loc[:, 0]) < 2 * rig.frame.half_width) & (loc[:, 1] < 1.5 * rig.frame.half_width)
+    chin = rig.metadata["landmark_vertices"]["chin"]
+    ds = np.linalg.norm(sculpt - m.points, axis=1)
+    P = rig.pose(jaw_open=1.0)
+    d = np.linalg.norm(P - m.points, axis=1)
+    still = mouth & (ds < 0.01 * ds[chin])
+    moving = mouth & (ds > 0.5 * ds[chin])
+    assert still.sum() > 1000 and moving.sum() > 1000
+    # Before the per-point split 1,287 of these moved with the jaw.
+    assert (d[still] > 0.1 * d[chin]).sum() < 0.06 * still.sum()
+    # Those the sculpt moves go all the way with the jaw.
+    T = rig.graph.get("jaw.transforms")
+    M = T[1] @ np.linalg.inv(T[0])
+    rigid = np.linalg.norm(m.points @ M[:3, :3].T + M[:3, 3] - m.points, axis=1)
+    assert (d[moving] < 0.99 * rigid[moving]).sum() == 0
+    spanning = np.unique(m.components[still])
+    assert len(set(spanning) & set(np.unique(m.components[moving]))) >= 1
+
+
 def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
     import json
     from tests.conftest import asset
@@ -209,18 +344,6 @@ def test_seam_found_on_real_meshes(ict_mesh, mediapipe_mesh, makehuman_head):
         seam = find_lip_seam(mesh, lm)
         assert seam.upper[0] == seam.lower[0] and seam.upper[-1] == seam.lower[-1]
         assert not set(seam.upper[1:-1]) & set(seam.lower[1:-1])
-
-
-@pytest.fixture(scope="module")
-def mediapipe_rig(mediapipe_mesh):
-    from tests.conftest import asset
-    return build(mediapipe_mesh, asset("mediapipe_canonical", "landmarks.json"))
-
-
-@pytest.fixture(scope="module")
-def makehuman_rig(makehuman_head):
-    from tests.conftest import asset
-    return build(makehuman_head, asset("makehuman_base", "landmarks.json"))
 
 
 @pytest.mark.parametrize("which", ["mediapipe_rig", "makehuman_rig"])

@@ -190,10 +190,11 @@ def test_incremental_rounds_match_the_rebuilt_ones_exactly():
     rig = build(face, default_landmarks(face), contact=False, untangle=False)
     skin = rig.mesh.face_components == rig.mesh.components[rig.metadata["seam_upper"][0]]
     u = Untangle(rig.mesh, skin)
-    # Poses that fold the built-in face's lips (found by random posing).
+    # Poses that fold the built-in face's lips (found by random posing; the
+    # lips driven into each other by a funnel and a pucker).
     for pose in ({"upper_lip_raise_r": 0.89, "jaw_side": 0.87, "lip_press": 0.36, "funnel": 0.57, "pucker": 0.32},
-                 {"jaw_open": 0.83, "smile_r": 0.01, "lips_part": 0.37, "lip_stretch_l": 0.08, "lip_press": 0.65},
-                 {"jaw_open": 1.0, "smile_l": 1.0}):
+                 {"funnel": 1.0, "pucker": 1.0},
+                 {"funnel": 1.0, "pucker": 1.0, "jaw_side": 0.5}):
         cases.append((u, rig.pose(**pose)))
     moved = 0
     for u, P in cases:

@@ -14,7 +14,8 @@ from facerig.mesh import PolyMesh
 
 from .rig import CONTROLS, EXPRESSIONS, FaceRig, assemble, load
 from . import corrective  # noqa: F401  (registers the corrective node type for loading)
-from .seam import SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, open_mouth
+from .seam import (SEAM_LANDMARKS, LipSeam, check_mouth_open, find_lip_seam, landmark_vertices, mouth_interior,
+                   open_mouth)
 from .template import MAPS, MouthFrame, mouth_frame, refit_template
 
 LANDMARKS = ("mouth_corner_l", "mouth_corner_r", "upper_lip_center", "lower_lip_center",
@@ -234,4 +235,4 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
 
 __all__ = ["build", "load", "read_landmarks", "meters_per_unit", "UNITS", "FaceRig", "CONTROLS", "EXPRESSIONS", "MAPS",
            "find_lip_seam", "open_mouth", "refit_template", "mouth_frame", "LipSeam", "MouthFrame",
-           "landmark_vertices", "SEAM_LANDMARKS", "assemble"]
+           "landmark_vertices", "SEAM_LANDMARKS", "assemble", "mouth_interior"]

@@ -26,7 +26,7 @@ import numpy as np
 
 from deformers.contact import LipContact, LipContactNode, lip_flags
 from deformers.profile_mover import ProfileMover, ProfileMoverNode
-from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, skin
+from deformers.skin import JawDriver, JawNode, Skeleton, SkinWeights, held_jaw_weights, skin
 from deformers.untangle import Untangle, UntangleNode
 from facerig.binding import Binding
 from facerig.curvenet import Curvenet
@@ -84,17 +84,26 @@ EXPRESSIONS = {
 
 #: The default remap splines: (node name, the net map it reads, keys).
 NET_REMAPS = {
-    "jaw_weight": ("v", [(0.2, 1.0, "smooth"), (0.8, 0.0, "smooth")]),
+    # Over all of v: a step over 0.2–0.8 concentrated the lips' shear at the corners.
+    "jaw_weight": ("v", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "jaw_reach": ("radial", [(1.4, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "lip_reach": ("radial", [(0.0, 1.0, "smooth"), (1.0, 0.0, "smooth")]),
     "corner_reach": ("radial", [(0.0, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
-    "cheek_reach": ("radial", [(0.3, 1.0, "smooth"), (1.4, 0.0, "smooth")]),
+    "cheek_reach": ("radial", [(0.3, 1.0, "smooth"), (2.0, 0.0, "smooth")]),
     "side_l": ("u", [(0.5, 0.0, "smooth"), (0.9, 1.0, "smooth")]),
     "side_r": ("u", [(0.1, 1.0, "smooth"), (0.5, 0.0, "smooth")]),
     "upper": ("v", [(0.3, 0.0, "smooth"), (0.7, 1.0, "smooth")]),
     "surface": ("depth", [(0.0, 1.0, "smooth"), (0.6, 0.0, "smooth")]),
 }
-GATE_KEYS = [(1.5, 1.0, "smooth"), (1.95, 0.0, "smooth")]
+#: The gate cuts the mover's far field at the anchor loop only: beyond it
+#: ``radial`` is 2, and a gate falling from 1.5 cut skin under the chin that
+#: the jaw still moves, creasing it.
+GATE_KEYS = [(1.97, 1.0, "smooth"), (2.0, 0.0, "smooth")]
+#: Half the height (mouth half widths) over which a held part spanning the
+#: bite plane blends from the jaw to the skull.
+HELD_BAND = 0.1
+#: How far behind its front (half widths) a spanning part's points seed the split.
+HELD_FRONT = 1.0
 #: Lip contact settings, in mouth half widths: how far from the seam lip faces
 #: are tested against the other lip, and a lip's inner wall against its outer
 #: skin (the wall reaches far behind the seam); the deepest penetration
@@ -175,8 +184,8 @@ def _offset_basis(q: np.ndarray, a: float, w: dict) -> dict[str, np.ndarray]:
     # pulled as far as the extent lies from it would fold the skin between.
     corner = w["corner_reach"] * w["surface"]
     # A smile or a dimple carries the cheek with the corner, out past the
-    # extent; it has faded by where the gate starts (radial 1.5): a gate
-    # cutting a still-moving cheek pinches it into a crease there.
+    # extent, fading by the anchor (radial 2), where the gate cuts; faded by
+    # radial 1.4 it pinched the cheek into creases over a short band.
     cheek = w["cheek_reach"] * w["surface"]
     L, R = w["side_l"] * corner, w["side_r"] * corner
     CL, CR = w["side_l"] * cheek, w["side_r"] * cheek
@@ -726,12 +735,16 @@ def _add_remap(g: Graph, name: str, src: str, keys) -> None:
 
 
 def _held_jaw(mesh: PolyMesh, frame: MouthFrame, held: np.ndarray) -> np.ndarray:
-    """Unreached parts below the seam (lower teeth, gums) follow the jaw: 1 there, else 0."""
-    below = frame.to_local(mesh.points)[:, 1] < 0
-    comp = mesh.components
-    frac = np.bincount(comp, weights=below.astype(float), minlength=mesh.n_components) / np.maximum(
-        np.bincount(comp, minlength=mesh.n_components), 1)
-    return np.where(held, (frac[comp] > 0.5).astype(float), 0.0)
+    """How much each unreached point (teeth, gums, tongue) follows the jaw (0 skull … 1 jaw).
+
+    Unreached parts follow the bone on their side of the bite plane (the
+    seam's): lower teeth, gum and tongue the jaw, upper ones the skull, point
+    by point where one part spans both (ICT's gums and tongue), see
+    :func:`deformers.skin.held_jaw_weights`.
+    """
+    local = frame.to_local(mesh.points)
+    return held_jaw_weights(local[:, 1], local[:, 2], mesh.components, held, mesh.edge_graph,
+                            HELD_BAND * frame.half_width, HELD_FRONT * frame.half_width)
 
 
 def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
