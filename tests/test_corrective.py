@@ -37,14 +37,18 @@ def test_ict_smile_corrective_puts_the_net_on_the_sculpt(ict_mesh):
     target = rig.curvenet.points_on(sculpt)
     assert abs(rig.net_points() - target).max() <= 1e-12 * rig.frame.half_width
     # The surface is the Profile Mover's reconstruction of the sculpt from its net.
-    reconstruction = ProfileMover(rig.mesh, rig.curvenet, binding=rig.binding).deform(target)
+    used = rig.graph.nodes["mover"].mover
+    reconstruction = ProfileMover(rig.mesh, rig.curvenet, binding=rig.binding, reach=used.reach,
+                                  rotations=used.rotations, form=used.form).deform(target)
     mover = rig.graph.get("mover.points")
     assert abs(mover - reconstruction).max() <= 1e-9 * rig.frame.half_width
     e_mover = moved_error(reconstruction, sculpt, rig.mesh.points, skin)
     assert moved_error(mover, sculpt, rig.mesh.points, skin) == pytest.approx(e_mover, rel=1e-9)
-    # The gate only removes far-field drift: the rig's output is no worse, and beats the bare control.
+    # The rig's output adds the gate (it holds the head beyond the anchor loop, where ICT's smile
+    # still moves the cheek) and the clean-up nodes: within a tenth of the reconstruction's error,
+    # and well below the bare control's.
     after = moved_error(posed, sculpt, rig.mesh.points, skin)
-    assert after <= e_mover + 0.01 and after < 0.8 * before
+    assert after <= 1.1 * e_mover and after < 0.8 * before
     # At rest the corrective does nothing.
     assert abs(rig.pose() - rig.mesh.points).max() <= 1e-9 * rig.mesh.bounding_box_diagonal()
 

@@ -99,6 +99,11 @@ NET_REMAPS = {
 #: ``radial`` is 2, and a gate falling from 1.5 cut skin under the chin that
 #: the jaw still moves, creasing it.
 GATE_KEYS = [(1.97, 1.0, "smooth"), (2.0, 0.0, "smooth")]
+#: The Profile Mover's far-field reach on the face rig's net, in net radii. The mover's
+#: default (0.3, 0.7) starts the far field inside the face rig's own loops: on ICT it folded
+#: two faces at each mouth corner in the library's surprise (jaw half open, funnel) that
+#: neither contact nor untangle cleared; from half a radius out nothing in the library folds.
+MOVER_REACH = (0.5, 1.0)
 #: Half the height (mouth half widths) over which a held part spanning the
 #: bite plane blends from the jaw to the skull.
 HELD_BAND = 0.1
@@ -605,7 +610,8 @@ class FaceRig(Rig):
             self.graph.set("corrective.revision", self.graph.get("corrective.revision") + 1)
         old = nodes["mover"].mover
         nodes["mover"].mover = ProfileMover(self.mesh, self.curvenet, binding=binding, cross=old.cross,
-                                            frame_density=old.frame_density)
+                                            frame_density=old.frame_density, reach=old.reach,
+                                            rotations=old.rotations, form=old.form)
         if not np.array_equal(nodes["out"].held, binding.held):
             nodes["out"].__init__(self.mesh.points, binding.held, _held_jaw(self.mesh, self.frame, binding.held))
         self._revision += 1
@@ -777,7 +783,7 @@ def assemble(mesh: PolyMesh, net: Curvenet, frame: MouthFrame, metadata: dict,
     if missing:
         raise RigError(f"assemble: metadata lacks the lip seam ({', '.join(missing)})")
     binding = Binding(mesh, net, kappa=kappa, density=density)
-    mover = ProfileMover(mesh, net, binding=binding)
+    mover = ProfileMover(mesh, net, binding=binding, reach=MOVER_REACH)
     driver = _jaw_driver(frame)
     rest_world = driver.transforms(0.0, 0.0, 0.0)
     g = Graph()
