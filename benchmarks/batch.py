@@ -30,18 +30,19 @@ def _noop(x):
     return x
 
 
-def serial(rig_file: Path, names: list[str], out: Path) -> float:
-    """Seconds for the plain loop: load, pose each frame, write one USD."""
+def serial(rig_file: Path, names: list[str], out: Path) -> tuple[float, float]:
+    """Seconds for the plain loop (load, pose each frame, write one USD), and for the load alone."""
     from facerig.usd import write_animation
     from rigs.face import load
     t0 = time.perf_counter()
     rig = load(rig_file)
+    loaded = time.perf_counter() - t0
     points, curves = [], []
     for n in names:
         points.append(np.array(rig.pose_expression(n)))
         curves.append(rig.curve_polylines())
     write_animation(out, rig.mesh, points, primvars=dict(rig.parametrization), curves=curves)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, loaded
 
 
 def measure(frames: int = 48) -> dict:
@@ -62,8 +63,9 @@ def measure(frames: int = 48) -> dict:
             "characters": [{"name": "ict", "rig": "ict.rig.json"}],
             "shots": [{"name": "shot", "expressions": names}]}))
         jobs = read_jobs(d / "jobs.json")
-        progress("serial loop")
-        res["serial_s"] = serial(d / "ict.rig.json", names, d / "serial.usdc")
+        progress("serial loop (twice: the first run warms this process)")
+        res["serial_cold_s"] = serial(d / "ict.rig.json", names, d / "serial.usdc")[0]
+        res["serial_s"], res["load_s"] = serial(d / "ict.rig.json", names, d / "serial.usdc")
         for workers in (1, 2):
             progress(f"LocalCluster of {workers}")
             t0 = time.perf_counter()
@@ -100,9 +102,9 @@ def write(r: dict, path: Path) -> None:
     m = machine()
     f = r["frames"]
     fps = {k: f / r[k] for k in ("serial_s", "batch_1_s", "batch_2_s")}
-    per_frame = r["batch_2_s"] / f * 2  # worker-seconds per frame with two workers
+    per_frame = (r["serial_s"] - r["load_s"]) / f  # a frame's posing and writing, steady state
     shots, frames_per_shot, nodes = 1000, 240, 100
-    cluster_s = shots * frames_per_shot * per_frame / nodes
+    cluster_s = shots * frames_per_shot * per_frame / nodes + r["load_s"]
     lines = [
         "## Batch export on Dask",
         "",
@@ -115,6 +117,8 @@ def write(r: dict, path: Path) -> None:
         "| run | s | frames/s | over serial |",
         "|---|---:|---:|---:|",
         f"| serial loop | {r['serial_s']:.2f} | {fps['serial_s']:.1f} | 1.00× |",
+        f"| serial loop, first run in the process | {r['serial_cold_s']:.2f} | {f / r['serial_cold_s']:.1f} | "
+        f"{r['serial_s'] / r['serial_cold_s']:.2f}× |",
         f"| 1 worker | {r['batch_1_s']:.2f} | {fps['batch_1_s']:.1f} | {fps['batch_1_s'] / fps['serial_s']:.2f}× |",
         f"| 2 workers | {r['batch_2_s']:.2f} | {fps['batch_2_s']:.1f} | {fps['batch_2_s'] / fps['serial_s']:.2f}× |",
         "",
@@ -124,13 +128,16 @@ def write(r: dict, path: Path) -> None:
         "under a few per cent to the scheduler; the batch's cost over the serial loop is each "
         "worker loading the rig once and the frames crossing processes.",
         "",
-        f"At a cluster's scale: with {per_frame:.2f} worker-seconds per ICT frame, {shots:,} shots of "
-        f"{frames_per_shot} frames on {nodes} single-worker nodes is {shots * frames_per_shot:,} frames, "
-        f"about {cluster_s / 60:.0f} minutes of posing if the scheduler keeps every node busy "
-        f"({shots * frames_per_shot / nodes:,.0f} frames a node); at {r['task_overhead_ms']:.2f} ms a "
-        "task the scheduler handles the ~1,000-frame-per-node task stream easily, so the limits are the "
-        "per-node rig load (once per node and character) and the shared file system writing "
-        f"{shots:,} USD files.",
+        f"Here a short shot is dominated by each worker loading the rig ({r['load_s']:.2f} s in the serial "
+        "loop, and a fresh worker process also loads the compiled kernels) and the frames crossing "
+        "processes; that is paid once per worker and character, so it fades on long shots and many of "
+        "them. At a cluster's scale, from these numbers: a frame costs "
+        f"{1e3 * per_frame:.0f} ms of one core in steady state, so {shots:,} shots of {frames_per_shot} "
+        f"frames ({shots * frames_per_shot:,} frames) on {nodes} single-worker nodes is "
+        f"{shots * frames_per_shot / nodes:,.0f} frames a node, about {cluster_s / 60:.1f} minutes if "
+        f"the scheduler keeps every node busy; at {r['task_overhead_ms']:.2f} ms a task the scheduler's "
+        "share is small against 48-frame chunks, and the shared file system then writes "
+        f"{shots:,} USD files of {frames_per_shot} frames each.",
         "",
     ]
     path.write_text("\n".join(lines))
