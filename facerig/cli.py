@@ -238,10 +238,8 @@ def cmd_pose(args) -> int:
     overrides = _parse_set(args.set)
     poses, nets = [], []
     for name in names:
-        if name is not None and name not in rig.expressions:
-            raise FacerigError(f"unknown expression {name!r}; expressions: "
-                               f"{', '.join(rig.expressions)}")
-        values = dict(rig.expressions[name]) if name is not None else {}
+        # A library expression, or (face rigs) an ARKit shape in either spelling.
+        values = rig.expression_values(name) if name is not None else {}
         values.update(overrides)
         poses.append(np.array(rig.pose(**values)))
         nets.append(rig.curve_polylines())

@@ -271,6 +271,18 @@ def test_pose_several_expressions_one_usd(small_rig, tmp_path, capsys):
     assert "several --expression flags write one USD" in capsys.readouterr().err
 
 
+def test_pose_takes_arkit_names(small_rig, tmp_path, capsys):
+    rig, path = small_rig
+    a, b = tmp_path / "arkit.usda", tmp_path / "set.usda"
+    assert cli.main(["pose", str(path), "--expression", "MouthSmileLeft", "--out", str(a)]) == 0
+    assert cli.main(["pose", str(path), "--set", "smile_l=1", "--out", str(b)]) == 0
+    sa, sb = _stage(a), _stage(b)  # held: a dropped stage's prims are invalid
+    assert np.array_equal(np.asarray(sa[1].GetPointsAttr().Get(1)), np.asarray(sb[1].GetPointsAttr().Get(1)))
+    assert cli.main(["pose", str(path), "--expression", "mouthSmyle_L", "--out", str(a)]) == 1
+    err = capsys.readouterr().err
+    assert "unknown expression 'mouthSmyle_L'" in err and "mouthSmile_L" in err
+
+
 def test_bake_gives_points_and_curvenet(small_rig):
     rig, _ = small_rig
     pts, nets = bake(rig, [{}, {"jaw_open": 1.0}])

@@ -457,13 +457,33 @@ class FaceRig(Rig):
         """
         if name in self._expressions:
             return super().pose_expression(name)
+        return self.pose(**self.expression_values(name))
+
+    def expression_values(self, name: str) -> dict[str, float]:
+        """The control values of a library expression or an ARKit shape (either spelling).
+
+        Raises
+        ------
+        RigError
+            An unknown name, listing the library and the ARKit shapes.
+
+        Examples
+        --------
+        >>> from rigs import default_face, default_landmarks
+        >>> from rigs.face import build
+        >>> rig = build(default_face(2000), default_landmarks(default_face(2000)))
+        >>> rig.expression_values("JawOpen"), rig.expression_values("smile")
+        ({'jaw_open': 1.0}, {'smile_l': 1.0, 'smile_r': 1.0})
+        """
+        if name in self._expressions:
+            return dict(self._expressions[name])
         from .arkit import canonical_name
         shape = canonical_name(name) if isinstance(name, str) else None
         arkit = self.arkit_expressions
         if shape not in arkit:
             raise RigError(f"unknown expression {name!r}; expressions: {', '.join(self._expressions)}; "
                            f"or an ARKit shape: {', '.join(arkit)}")
-        return self.pose(**arkit[shape])
+        return dict(arkit[shape])
 
     def pose_arkit(self, weights: Mapping[str, float]) -> np.ndarray:
         """The posed points for a frame of ARKit blendshape weights (others ignored).
