@@ -72,14 +72,15 @@ def test_units_errors(face, tmp_path):
 
 
 def test_ict_in_metres_and_millimetres(ict_mesh, ict_landmarks):
-    # Not exact: a mid-plane sample off the surface is as near two mirror faces, and
-    # round-off of the scaled coordinates picks one (a few % of a displacement, at most).
+    # Since the template binds its mid-plane samples to one side of the mid-plane, round-off
+    # of the scaled coordinates no longer picks between mirror faces: measured 0.55 % at most
+    # (smile in metres), the radial map the same to 1e-4.
     ref = build(ict_mesh, ict_landmarks, units="cm", contact=False, untangle=False)
     for s, units in ((0.01, "m"), (10.0, "mm")):
         rig = build(*scaled(ict_mesh, ict_landmarks, s), units=units, contact=False, untangle=False)
         for e in ("smile", "oo", "ah"):
-            assert rel_diff(ref, rig, s, e) < 0.1, (units, e)
-        assert np.abs(rig.parametrization["radial"] - ref.parametrization["radial"]).max() < 0.1
+            assert rel_diff(ref, rig, s, e) < 0.01, (units, e)
+        assert np.abs(rig.parametrization["radial"] - ref.parametrization["radial"]).max() < 0.01
 
 
 def test_ray_casts_do_not_depend_on_the_units(ict_mesh):
