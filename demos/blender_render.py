@@ -7,7 +7,7 @@ own (``python3 -m venv bpyenv && bpyenv/bin/pip install bpy``, about 370 MB, Pyt
 Usage (from any folder):
   bpyenv/bin/python demos/blender_render.py A.obj B.obj [C.usda ...] --out cmp.png
       [--view front|three_quarter|side] [--center X,Y,Z] [--size S] [--res 900] [--samples 16]
-      [--frame N] [--labels a,b,c]
+      [--frame N]
 
 Inputs are in the mesh's own coordinates (+y up, face looking down +z, as facerig
 and ICT use). Each input is placed side by side (offset in x), all seen from the
@@ -37,7 +37,6 @@ def parse():
     p.add_argument("--res", type=int, default=700, help="height of one panel in pixels")
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--frame", type=float, default=None)
-    p.add_argument("--labels", default=None)
     return p.parse_args(argv)
 
 
