@@ -117,12 +117,11 @@ def reverse_faces(mesh: PolyMesh) -> PolyMesh:
     return PolyMesh(mesh.points, counts, mesh.face_indices[start + (n - pos) % n])
 
 
-def _orient(mesh: PolyMesh, lm: dict) -> PolyMesh:
+def _orient(mesh: PolyMesh, lm: dict, comp: int) -> PolyMesh:
     """The mesh wound so that the skin around the mouth faces out of the face (with a warning
     when it had to be reversed): the Profile Mover's frames follow the normals, so an
     inside-out face would otherwise rig differently."""
     frame = mouth_frame(lm)
-    comp = mesh.components[landmark_vertices(mesh, lm, names=("upper_lip_center",))["upper_lip_center"]]
     A = mesh.face_vector_areas()
     counts = mesh.face_counts
     cen = np.add.reduceat(mesh.points[mesh.face_indices], mesh.face_offsets[:-1]) / counts[:, None]
@@ -214,8 +213,10 @@ def build(mesh: PolyMesh, landmarks, kappa: float | None = None, density: float 
         if p is None or p.shape != (3,) or not np.isfinite(p).all():
             raise RigError(f"landmark '{k}' must be three finite numbers [x, y, z], got {lm[k]!r}")
     _check_sides(lm)
-    mesh = _orient(mesh, lm)
     seam = find_lip_seam(mesh, lm)
+    # After the seam search, which checks the landmarks lie on the mesh; the
+    # seam is points, so it holds for the reversed mesh too.
+    mesh = _orient(mesh, lm, int(mesh.components[seam.upper[0]]))
     opened, removed = open_mouth(mesh, seam)
     frame = mouth_frame(lm)
     check_mouth_open(opened, seam, frame.z, frame.half_width)
