@@ -80,8 +80,9 @@ class Binding:
         self.structure_version = curvenet.structure_version
         self.density = float(density)
         self.kappa = float(100.0 * mesh.mean_edge_length() if kappa is None else kappa)
-        if not (np.isfinite(self.kappa) and self.kappa > 0):
-            raise CurvenetError(f"kappa must be a positive number, got {kappa!r}")
+        # Bounded: at 1e-300 the matrix is singular in floating point.
+        if not (np.isfinite(self.kappa) and 1e-9 <= self.kappa <= 1e15):
+            raise CurvenetError(f"kappa must be a number in [1e-09, 1e+15], got {kappa!r}")
         self.raster: Raster = rasterize(curvenet, density)
         hit = self._project(mesh, curvenet)
         self.surface = hit

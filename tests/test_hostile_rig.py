@@ -190,6 +190,11 @@ def _set(path, value):
     (_set(["graph", "nodes", "@jaw", "data", "open_gain"], None), "JawNode"),
     (_set(["graph", "nodes", "@jaw", "data", "pivot"], [0, 0]), "JawNode"),
     (_set(["version"], None), "version"),
+    (_set(["face_rig", "kappa"], 1e-300), r"kappa must be a number in \[1e-09"),
+    (_set(["graph", "nodes", "@mover", "data", "kappa"], 1e-300), "ProfileMoverNode.*kappa"),
+    (_set(["metadata", "landmark_vertices", "chin"], 10**9), "landmark_vertices.chin"),
+    (_set(["metadata", "seam_upper"], [10**9, 0]), "metadata.seam_upper"),
+    (_set(["graph", "nodes", "@mover", "data", "cross"], 5), "cross must be one of"),
 ], ids=lambda x: x if isinstance(x, str) else "")
 def test_malformed_fields_are_format_errors(rig_file, tmp_path, edit, match):
     refused(copy_rig(rig_file, tmp_path, edit), match)

@@ -417,6 +417,7 @@ class FaceRig(Rig):
             raise FormatError(f"face rig file lacks the array {e}") from None
         except MeshError as e:
             raise FormatError(f"the rig's mesh (rest_points, mesh_face_counts, mesh_face_indices): {e}") from None
+        _check_point_lists(meta, mesh.n_points)
         net = Curvenet.from_json(fr["curvenet"], mesh, source="rig curvenet")
         frame = MouthFrame.from_json(fr["frame"])
         kappa, density = float(fr["kappa"]), float(fr["density"])
@@ -433,6 +434,20 @@ class FaceRig(Rig):
         return cls(base.graph, list(base.controls.values()), base.control_inputs, base.output,
                    base.rest_points, base.expressions, base.metadata,
                    mesh=mesh, curvenet=net, binding=binding, frame=frame)
+
+
+def _check_point_lists(meta: dict, n_points: int) -> None:
+    """The metadata's landmark and seam point indices, checked against the mesh."""
+    def is_point(i):
+        return isinstance(i, int) and not isinstance(i, bool) and 0 <= i < n_points
+    for name, v in meta["landmark_vertices"].items():
+        if not is_point(v):
+            raise FormatError(f"field 'metadata.landmark_vertices.{name}' must be a point index below "
+                              f"{n_points}, got {v!r}")
+    for key in ("seam_upper", "seam_lower"):
+        v = meta.get(key)
+        if not (isinstance(v, list) and len(v) >= 2 and all(map(is_point, v))):
+            raise FormatError(f"field 'metadata.{key}' must be a list of point indices below {n_points}")
 
 
 def _add_remap(g: Graph, name: str, src: str, keys) -> None:
