@@ -664,6 +664,9 @@ def _ply_binary(path, data, offset, elements, vertex, face, endian):
 
 def _ply_binary_faces(path, data, offset, n_faces, cdt, idt):
     """Count-prefixed corner lists, decoded a run of equal counts at a time."""
+    if n_faces * (cdt.itemsize + 3 * idt.itemsize) > len(data) - offset:
+        # Checked before allocating: a header may declare any count.
+        raise MeshError(f"{path}: truncated: the header declares {n_faces} faces, more than the file holds")
     counts = np.empty(n_faces, np.int64)
     parts = []
     f = 0
