@@ -102,8 +102,9 @@ class Binding:
         _warn_defects(mesh)
         self.density = float(density)
         self.kappa = float(100.0 * mesh.mean_edge_length() if kappa is None else kappa)
-        if not (np.isfinite(self.kappa) and self.kappa > 0):
-            raise CurvenetError(f"kappa must be a positive number, got {kappa!r}")
+        # Bounded: at 1e-300 the matrix is singular in floating point.
+        if not (np.isfinite(self.kappa) and 1e-9 <= self.kappa <= 1e15):
+            raise CurvenetError(f"kappa must be a number in [1e-09, 1e+15], got {kappa!r}")
         if not curvenet.curves:
             raise CurvenetError("the curvenet has no curves to rasterize")
         n = mesh.n_points
