@@ -41,8 +41,10 @@ def load_before(rev: str, scratch: Path) -> tuple:
     """
     out = []
     for path, name in (("deformers/contact.py", "LipContact"), ("deformers/untangle.py", "Untangle")):
-        src = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, check=True, capture_output=True,
-                             text=True).stdout
+        got = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True)
+        if got.returncode:
+            raise SystemExit(f"benchmarks.cleanup: git show {rev}:{path} failed: {got.stderr.strip()}")
+        src = got.stdout
         file = scratch / f"before_{Path(path).stem}.py"
         file.write_text(src.replace("@register_node\n", ""))
         spec = importlib.util.spec_from_file_location(file.stem, file)
@@ -158,7 +160,8 @@ def report(rows: list[dict], rev: str) -> str:
     lines = ["# Face rig performance: the clean-up nodes", "",
              f"Machine: `os.cpu_count()` = {m['cpu_count']}, Python {m['python']}, {m['date']}; a shared machine. "
              f"Before = lip contact and untangle at `{rev[:10]}`, after = this tree, swapped in turn into one rig "
-             "(`python -m benchmarks.cleanup`). `rig.pose(smile_l=…)` per frame, before and after alternating frame by "
+             "(`python -m benchmarks.cleanup`). `rig.pose(smile_l=…)` per frame, before and after alternating "
+             "frame by "
              "frame, medians; CPU = the process's CPU time over the same calls (less moved by other jobs than the wall "
              "time, since waiting for a core does not count); bare = the two triangular solves a Profile Mover frame "
              "needs (`binding.factor.solve` of (N, 9) then (N, 3)), solve ×12 = one (N, 12) solve, both timed between "
@@ -173,7 +176,8 @@ def report(rows: list[dict], rev: str) -> str:
                      f"{ms(s['bare'])} | {s['after'] / s['bare']:.2f} | "
                      f"{s['after'] / s['solve12']:.2f} |")
     lines += ["", "Per node, ms per frame (medians over the same frames; `graph.stats()`):", "",
-              "| mesh | " + " | ".join(f"{n} before | {n} after" for n in ("contact", "untangle")) + " | mover | rest |",
+              "| mesh | " + " | ".join(f"{n} before | {n} after" for n in ("contact", "untangle"))
+              + " | mover | rest |",
               "|---|" + "---:|" * 6]
     for r in rows:
         b, a = r["sweep"]["nodes"]["before"], r["sweep"]["nodes"]["after"]
@@ -185,7 +189,8 @@ def report(rows: list[dict], rev: str) -> str:
         lines += ["", "Random poses (two to five controls at uniform random values, seed 0), each posed before and "
                   "after; the outputs compared on the same node inputs:", "",
                   "| mesh | poses | worst before (ms) | worst after (ms) | median before | median after | "
-                  "worst CPU before | worst CPU after | untangle identical | contact largest difference (half widths) |",
+                  "worst CPU before | worst CPU after | untangle identical | "
+                  "contact largest difference (half widths) |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in rand:
             q = r["random"]
