@@ -975,24 +975,7 @@ def _obj_faces(path: Path, data: bytes, frows: list[bytes], n_points: int) -> tu
                 raise MeshError(f"{path}, line {line}: unreadable face indices in {text!r}") from None
         raise MeshError(f"{path}: unreadable face indices")
     corner_face = np.repeat(np.arange(len(frows)), counts)
-    # OBJ indices are 1-based; negative ones count back from the last point
-    # defined before the face, so they need the lines' order.
-    if (idx < 0).any():
-        vpos = np.array([m.start() for m in _V_LINE.finditer(data)])
-        fpos = np.array([m.start() for m in _F_LINE.finditer(data)])
-        seen = np.searchsorted(vpos, fpos)[corner_face]
-        zero = idx == 0
-        idx = np.where(idx > 0, idx - 1, seen + idx)
-        bad = zero | (idx < 0) | (idx >= n_points)
-    else:
-        idx = idx - 1
-        bad = (idx < 0) | (idx >= n_points)
-    if bad.any():
-        k = int(corner_face[np.flatnonzero(bad)[0]])
-        line, text = _line_of(data, _F_LINE, k)
-        raise MeshError(f"{path}, line {line}: face refers to a point that does not exist "
-                        f"(the file has {n_points} points): {text!r}")
-    return counts, idx
+    return counts, _obj_indices(path, data, idx, corner_face, _V_LINE, n_points, "point")
 
 
 # -- OBJ surface data: vt, vn, usemtl, g, o, mtllib -------------------------
@@ -1092,6 +1075,16 @@ def _obj_resolve(path: Path, data: bytes, raw: np.ndarray, table_pattern: re.Pat
         warnings.warn(f"{path}, line {line}: some face corners have no {what} index; "
                       f"the mesh's {what}s are dropped", stacklevel=4)
         return None
+    return _obj_indices(path, data, raw, corner_face, table_pattern, n_table, what)
+
+
+def _obj_indices(path: Path, data: bytes, raw: np.ndarray, corner_face: np.ndarray,
+                 table_pattern: re.Pattern, n_table: int, what: str) -> np.ndarray:
+    """0-based indices into an OBJ table (``v``, ``vt``, ``vn``) from the face corners' 1-based ones.
+
+    Negative indices count back from the last entry defined before the face, so
+    they need the lines' order. 0 and out-of-range indices are errors naming the line.
+    """
     if (raw < 0).any():
         tpos = np.array([m.start() for m in table_pattern.finditer(data)])
         fpos = np.array([m.start() for m in _F_LINE.finditer(data)])
@@ -1099,12 +1092,12 @@ def _obj_resolve(path: Path, data: bytes, raw: np.ndarray, table_pattern: re.Pat
         idx = np.where(raw > 0, raw - 1, seen + raw)
     else:
         idx = raw - 1
-    bad = (idx < 0) | (idx >= n_table)
+    bad = (raw == 0) | (idx < 0) | (idx >= n_table)
     if bad.any():
         k = int(corner_face[np.flatnonzero(bad)[0]])
         line, text = _line_of(data, _F_LINE, k)
         raise MeshError(f"{path}, line {line}: face refers to a {what} that does not exist "
-                        f"(the file has {n_table}): {text!r}")
+                        f"(the file has {n_table} {what}s): {text!r}")
     return idx
 
 
