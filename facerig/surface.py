@@ -213,6 +213,21 @@ class Surface:
                        uv_indices=None if self.uv_indices is None else self.uv_indices[keep_corners],
                        normal_indices=None if self.normal_indices is None else self.normal_indices[keep_corners])
 
+    def reorder_corners(self, order: np.ndarray) -> Surface:
+        """The surface with its per-corner indices taken in ``order`` (a corner permutation).
+
+        Parameters
+        ----------
+        order : (C,) int array
+            New corner ``k`` is old corner ``order[k]``.
+
+        Returns
+        -------
+        Surface
+        """
+        return replace(self, uv_indices=None if self.uv_indices is None else self.uv_indices[order],
+                       normal_indices=None if self.normal_indices is None else self.normal_indices[order])
+
     def posed_normals(self, mesh, points: np.ndarray) -> np.ndarray:
         """Normals for another pose: the input's sharing of normals, recomputed.
 

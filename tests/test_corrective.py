@@ -70,6 +70,7 @@ def test_blend_is_zero_at_default_and_linear_between_keys(face):
     assert abs(half - 0.5 * full).max() < 1e-12
     # Another control leaves it alone; a second key replaces, not adds.
     face.pose(smile_r=1.0)
+    assert np.array_equal(face.net_points(), face.graph.get("poser.control_points"))
     assert face.correctives == {"smile_l": [1.0]}
     face.add_corrective("smile_l", sculpt, 1.0)
     assert face.correctives == {"smile_l": [1.0]}

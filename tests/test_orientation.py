@@ -44,6 +44,15 @@ def test_inverted_built_in_face_rigs_the_same_with_a_warning():
     rigs_alike(ref, rig)
 
 
+def test_inverted_ict_keeps_its_uvs_on_their_corners(ict_mesh):
+    r = reverse_faces(ict_mesh)
+    pairs = lambda m: set(zip(m.face_indices.tolist(), m.surface.uv_indices.tolist()))  # noqa: E731
+    assert ict_mesh.surface.has_uvs and pairs(r) == pairs(ict_mesh)
+    assert not (r.surface.uv_indices == ict_mesh.surface.uv_indices).all()
+    assert (reverse_faces(r).surface.uv_indices == ict_mesh.surface.uv_indices).all()
+    assert r.surface.face_sets.keys() == ict_mesh.surface.face_sets.keys()
+
+
 def test_inverted_ict_rigs_the_same(ict_mesh, ict_landmarks):
     ref = build(ict_mesh, ict_landmarks, contact=False, untangle=False)
     with pytest.warns(UserWarning, match="wound inward"):

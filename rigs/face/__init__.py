@@ -113,10 +113,11 @@ def reverse_faces(mesh: PolyMesh) -> PolyMesh:
     [0, 3, 2, 1]
     """
     counts = mesh.face_counts
-    start = np.repeat(np.cumsum(counts) - counts, counts)
-    n = np.repeat(counts, counts)
-    pos = np.arange(len(mesh.face_indices)) - start
-    return PolyMesh(mesh.points, counts, mesh.face_indices[start + (n - pos) % n])
+    start = mesh.face_offsets[:-1][mesh.corner_face]
+    n = counts[mesh.corner_face]
+    order = start + (n - (np.arange(len(mesh.face_indices)) - start)) % n
+    # UVs and normals are per corner: they turn with the corners.
+    return PolyMesh(mesh.points, counts, mesh.face_indices[order], surface=mesh.surface.reorder_corners(order))
 
 
 def _orient(mesh: PolyMesh, lm: dict, comp: int) -> PolyMesh:

@@ -73,12 +73,13 @@ class NetFrames:
         if rest.ndim != 2 or rest.shape[1] != 3 or len(rest) < 3 or not np.isfinite(rest).all():
             raise RigError(f"net frames need at least 3 finite (P, 3) rest points, got shape {rest.shape}")
         k = int(min(max(neighbours, 3), len(rest)))
-        dist, _ = cKDTree(rest).query(rest, k=k)
+        tree = cKDTree(rest)
+        dist, _ = tree.query(rest, k=k)
         # A smooth kernel that reaches 0 at 1.5 × the K-th neighbour's distance:
         # every point within reach counts, so points tied in distance (a
         # symmetric face has many) are all in or all out, whatever their order.
         reach = 1.5 * np.maximum(dist[:, -1], 1e-300)
-        self.ids = [np.asarray(r, dtype=np.int64) for r in cKDTree(rest).query_ball_point(rest, reach)]
+        self.ids = [np.asarray(r, dtype=np.int64) for r in tree.query_ball_point(rest, reach)]
         self.rest = rest
         rows = np.repeat(np.arange(len(rest)), [len(r) for r in self.ids])
         cols = np.concatenate(self.ids)
