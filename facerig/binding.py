@@ -156,17 +156,14 @@ class Binding:
         self._held = held
         values = self._system_values(hit, held)
         self._values = values
-        self._A = None
-        # A pose solves on this factor a dozen times (the Profile Mover's frames), and cholespy's
-        # solves are 2-4x faster than PARDISO's: the first factorization is cholespy's. A
-        # structural edit refactorizes with PARDISO instead, reusing the one analysis, so the
-        # maps re-solve at once; cholespy's factor is then rebuilt only when asked for.
-        if edit and self.symbolic is not None:
-            self._edit_factor = self.symbolic.factorize(values)
-            self._factor = None
-        else:
-            self._edit_factor = None
-            self._factor = SparseCholesky(self._full(values))
+        self._A = self._full(values)
+        # One factorization per bind, made where it is first needed. A pose solves on it a dozen
+        # times (the Profile Mover's frames), and cholespy's solves are 2-4x faster than
+        # PARDISO's, so the first bind and anything that posing needs take cholespy's (`factor`).
+        # After a structural edit the maps alone (`solve`) refactorize numerically on PARDISO's
+        # one analysis; a face rig's mover asks for `factor` first, and then that serves both.
+        self._pardiso_factor = None
+        self._factor = None if edit and self._use_pardiso else SparseCholesky(self._A)
         # Last: a bind that failed is tried again on next use.
         self.structure_version = version
 
@@ -242,15 +239,13 @@ class Binding:
         """The numeric factorization of the system (cholespy), for repeated solves."""
         self._sync()
         if self._factor is None:
-            self._factor = SparseCholesky(self.A)
+            self._factor = SparseCholesky(self._A)
         return self._factor
 
     @property
     def A(self) -> sp.csr_matrix:
         """The system matrix ``L + κBᵀB`` (identity on held points), both triangles."""
         self._sync()
-        if self._A is None:
-            self._A = self._full(self._values)
         return self._A
 
     def _project(self, mesh: PolyMesh, curvenet: Curvenet, raster: Raster) -> SurfacePoints:
@@ -331,8 +326,11 @@ class Binding:
         if self.held.any():
             f = np.asarray(fill, dtype=np.float64)
             rhs[self.held] = f[self.held] if f.ndim and f.shape[0] == self.mesh.n_points else f
-        # After a structural edit, PARDISO's fresh factor; else cholespy's.
-        return (self._edit_factor if self._edit_factor is not None else self.factor).solve(rhs)
+        if self._factor is not None or self.symbolic is None:
+            return self.factor.solve(rhs)
+        if self._pardiso_factor is None:
+            self._pardiso_factor = self.symbolic.factorize(self._values)
+        return self._pardiso_factor.solve(rhs)
 
 
 def _slots(U: sp.csr_matrix, rows, cols) -> np.ndarray:

@@ -9,12 +9,14 @@ computed once, and an edit redoes only the numeric factorization.
 
 Two back ends:
 
+- :class:`SparseCholesky` runs CHOLMOD through ``cholespy``, which analyses
+  and factorizes in one call. Its solves are the fastest (2-4x PARDISO's for a
+  Profile Mover frame on the ICT head), so a binding's first factorization,
+  and every factor a pose solves on, is this one.
 - :class:`SymbolicCholesky` runs Intel MKL's PARDISO (shipped as pip wheels,
   ``mkl`` via ``pypardiso``), whose phases separate analysis (11), numeric
-  factorization (22) and solve (33). It is used wherever MKL loads.
-- :class:`SparseCholesky` runs CHOLMOD through ``cholespy``, which analyses
-  and factorizes in one call; it is the fallback on machines without MKL
-  (it then redoes the analysis on every edit).
+  factorization (22) and solve (33): after a structural edit, a binding
+  refactorizes the maps' system on its one analysis (where MKL loads).
 
 Every numeric factorization, by either back end, is counted in
 ``SparseCholesky.factorizations``; the analyses of one pattern are counted on

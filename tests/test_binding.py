@@ -8,7 +8,7 @@ from facerig.binding import Binding
 from facerig.curvenet import Curvenet
 from facerig.errors import CurvenetError, FacerigError
 from facerig.mesh import PolyMesh
-from facerig.solver import SymbolicCholesky, pardiso_available
+from facerig.solver import SparseCholesky, SymbolicCholesky, pardiso_available
 from tests.conftest import grid_mesh
 
 
@@ -202,15 +202,17 @@ def test_face_rig_edit_adds_a_curve_and_poses_as_built_in_one_go():
                                  contact=False, untangle=False)
     rig = plain(Curvenet.from_json(built.curvenet.to_json(), built.mesh))
     before = rig.pose(smile_l=1.0, jaw_open=0.5)
+    factorized = SparseCholesky.factorizations
     with rig.edit() as net:
         _add_cheek_curve(net, rig.frame)
     edited = rig.pose(smile_l=1.0, jaw_open=0.5)
+    # One factorization serves the edited rig's maps and its mover's frames.
+    assert SparseCholesky.factorizations == factorized + 1
     once = plain(Curvenet.from_json(rig.curvenet.to_json(), rig.mesh)).pose(smile_l=1.0, jaw_open=0.5)
     scale = np.abs(once - rig.mesh.points).max()
     assert np.abs(edited - once).max() <= 1e-10 * max(scale, 1.0)
     assert np.abs(edited - before).max() > 1e-6 * scale
-    if rig.binding.symbolic is not None:
-        assert rig.binding.symbolic.analyses == 1 and rig.binding.revision == 1
+    assert rig.binding.revision == 1
     assert "cheek" in [c.name for c in rig.graph.nodes["mover"].mover.curvenet.curves]
 
 
