@@ -294,10 +294,10 @@ def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float, int]:
     if shot.kind == "expressions":
         frames = []
         for e in shot.expressions:
-            if e not in rig.expressions:
-                raise FacerigError(f"shot {shot.name!r}: unknown expression {e!r}; expressions: "
-                                   f"{', '.join(rig.expressions)}")
-            frames.append(dict(rig.expressions[e]))
+            try:
+                frames.append(rig.expression_values(e))
+            except FacerigError as err:
+                raise FacerigError(f"shot {shot.name!r}: {err}") from None
         return frames, shot.fps or 24.0, 1
     from rigs.face.arkit import ARKIT, arkit_controls, canonical_name
 

@@ -340,10 +340,7 @@ def cmd_view(args) -> int:
         rig = build(mesh, default_landmarks(mesh))
     values = {}
     if args.expression:
-        if args.expression not in rig.expressions:
-            raise FacerigError(f"unknown expression {args.expression!r}; expressions: "
-                               f"{', '.join(rig.expressions)}")
-        values.update(rig.expressions[args.expression])
+        values.update(rig.expression_values(args.expression))
     values.update(_parse_set(args.set))
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         _progress(f"warning: serving on {args.host}: the page has no authentication; anyone who "

@@ -390,9 +390,19 @@ class Rig:
 
     def pose_expression(self, name: str) -> np.ndarray:
         """The posed points of a named expression (see :meth:`pose`)."""
+        return self.pose(**self.expression_values(name))
+
+    def expression_values(self, name: str) -> dict[str, float]:
+        """The control values of a named expression.
+
+        Raises
+        ------
+        RigError
+            An unknown name, listing the expressions.
+        """
         if name not in self._expressions:
             raise RigError(f"unknown expression {name!r}; expressions: {', '.join(self._expressions) or 'none'}")
-        return self.pose(**self._expressions[name])
+        return dict(self._expressions[name])
 
     def _apply(self, values: Mapping[str, float]) -> None:
         for name, value in values.items():

@@ -294,11 +294,8 @@ class Viewer:
     def set_expression(self, name: str) -> None:
         """Move every slider to an expression (controls it does not name to their defaults)."""
         with self._lock:
-            if name not in self.rig.expressions:
-                raise FacerigError(f"unknown expression {name!r}; expressions: "
-                                   f"{', '.join(self.rig.expressions)}")
             vals = {c.name: c.default for c in self.rig.controls.values()}
-            vals.update(self.rig.expressions[name])
+            vals.update(self.rig.expression_values(name))
             self._set_all(vals)
 
     def reset(self) -> None:

@@ -455,8 +455,6 @@ class FaceRig(Rig):
         >>> bool((rig.pose_expression("MouthSmileLeft") == rig.pose(smile_l=1.0)).all())
         True
         """
-        if name in self._expressions:
-            return super().pose_expression(name)
         return self.pose(**self.expression_values(name))
 
     def expression_values(self, name: str) -> dict[str, float]:
@@ -476,7 +474,7 @@ class FaceRig(Rig):
         ({'jaw_open': 1.0}, {'smile_l': 1.0, 'smile_r': 1.0})
         """
         if name in self._expressions:
-            return dict(self._expressions[name])
+            return super().expression_values(name)
         from .arkit import canonical_name
         shape = canonical_name(name) if isinstance(name, str) else None
         arkit = self.arkit_expressions
