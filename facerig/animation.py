@@ -172,8 +172,11 @@ def read_arkit_csv(path: str | os.PathLike, rename: Callable[[str], str | None] 
     >>> t.duration, t.weights["JawOpen"].tolist()
     (0.5, [0.0, 1.0])
     """
+    from .io import MAX_JSON_BYTES, check_regular_file
     path = Path(path)
     rename = rename or (lambda h: h)
+    # A take is text like a rig file: the same guard against devices, FIFOs and huge files.
+    check_regular_file(path, MAX_JSON_BYTES)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except OSError as e:

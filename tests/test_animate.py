@@ -135,6 +135,12 @@ def test_take_errors_for_rows_and_headers(tmp_path):
 # -- the keys reader ------------------------------------------------------------
 
 
+def test_take_from_a_device_or_folder_is_refused():
+    for path in ("/dev/zero", "/tmp"):
+        with pytest.raises(FormatError, match=f"{path}: not a regular file"):
+            read_arkit_csv(path)
+
+
 def test_keys_interpolate_with_remap_bases(tmp_path):
     doc = {"fps": 24, "controls": {"jaw_open": [[1, 0], [13, 1, "smooth"], [25, 0.5]],
                                    "smile_l": [[5, 0.2]]}}
