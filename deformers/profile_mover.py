@@ -769,6 +769,7 @@ class ProfileMover:
         self._fit_ok = False
         self._alpha = np.ones(self._face_mean.shape[0])
         if self.reach is None and self.rotations == "matrix" and self.form == "mover":
+            self._fit_coarse = coarse  # the fit is then set up (uniform weights) only if asked for
             return
         samples = b.raster.samples
         radius = float(np.sqrt(((samples - samples.mean(axis=0)) ** 2).sum(axis=1).mean()))
@@ -796,14 +797,17 @@ class ProfileMover:
         # Fitted on the frame samples (a fifth of the binding's by default),
         # each taking the shares of the binding samples interpolated from it.
         w = self._interp.T @ np.clip(b.kappa * (b.B @ z), 0.0, None)
-        self._fit_weights = np.ascontiguousarray(w if w.sum() > 0 else np.ones(len(w)))
+        self._set_fit_samples(coarse, w if w.sum() > 0 else np.ones(len(w)))
+        self._kBtS = (self._kBt @ b.S).tocsr()
+        self._kBt_one = np.asarray(self._kBt.sum(axis=1)).ravel()
+
+    def _set_fit_samples(self, coarse: Raster, weights: np.ndarray) -> None:
+        self._fit_weights = np.ascontiguousarray(weights)
         self._fit_S = coarse.S
         self._fit_rest = np.ascontiguousarray(coarse.samples)
         # A net whose samples lie on one line has no rotation to fit.
         sv = np.linalg.svd(self._fit_rest - self._fit_rest.mean(axis=0), compute_uv=False)
         self._fit_ok = bool(sv[1] > 1e-9 * sv[0])
-        self._kBtS = (self._kBt @ b.S).tocsr()
-        self._kBt_one = np.asarray(self._kBt.sum(axis=1)).ravel()
 
     def _face_operators(self, blocks) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """Face averaging (F' × N) and the right-hand side map (N × 3F') ``Σ_f L_f X̆_f F_fᵀ``.
@@ -1093,6 +1097,9 @@ class ProfileMover:
             Centroids: the fit maps ``y`` to ``A (y − c_rest) + c_posed``.
         """
         C = self._check(control_points)
+        if not hasattr(self, "_fit_rest"):
+            # No far field and matrix rotations: deform never fits, so fit here, samples alike.
+            self._set_fit_samples(self._fit_coarse, np.ones(self._fit_coarse.n_samples))
         if not self._fit_ok:
             return np.eye(3), np.zeros(3), np.zeros(3)
         return similarity_fit(self._fit_rest, self._fit_S @ C, self._fit_weights, FIT_ITERATIONS)

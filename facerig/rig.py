@@ -619,9 +619,7 @@ class Rig:
             controls = [Control(**c) for c in data["controls"]]
             return cls(Graph.from_json(data["graph"], arrays, context), controls, data["control_inputs"],
                        data["output"], rest, data.get("expressions"), data.get("metadata"))
-        except (TypeError, AttributeError, RigError) as e:
-            raise FormatError(f"invalid rig: {e}") from e
-        except (KeyError, ValueError, IndexError, OverflowError) as e:
+        except (TypeError, AttributeError, RigError, KeyError, ValueError, IndexError, OverflowError) as e:
             raise FormatError(f"invalid rig: {e}") from e
 
     def save(self, path: str | os.PathLike) -> None:

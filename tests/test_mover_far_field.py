@@ -61,6 +61,16 @@ def test_far_field_keeps_rest_and_similarity_exact(twisted):
     assert np.abs(mover.deform(net.rest_positions @ A.T + t) - (mesh.points @ A.T + t)).max() <= 1e-9 * d
 
 
+def test_similarity_is_fitted_with_or_without_a_far_field(twisted):
+    mesh, net, _ = twisted
+    A, t = random_similarity(seed=5, scale=1.3)
+    posed = net.rest_positions @ A.T + t
+    for reach in (REACH, None):
+        F, c_rest, c_posed = ProfileMover(mesh, net, reach=reach).similarity(posed)
+        assert np.abs(F - A).max() < 1e-9, reach
+        assert np.abs(c_posed - (c_rest @ A.T + t)).max() < 1e-9, reach
+
+
 def test_a_reach_beyond_the_mesh_is_the_mover_alone(twisted):
     mesh, net, C = twisted
     # (As matrices: log rotations are taken relative to the fit, whose
