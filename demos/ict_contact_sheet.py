@@ -71,7 +71,7 @@ def main(argv=None) -> int:
         if sculpt.exists():
             sculpted[f"{name} (ICT sculpt)"] = read_mesh(sculpt).points
             sculpted[f"{name} (rig)"] = np.array(rig.pose(**ARKIT[name]))
-    look = mesh_look(rig.mesh, head.face_materials, head.material_names)
+    look = mesh_look(rig.mesh)
     crop = rig.face_region()
     written = [out / "contact_sheet_ict.png", out / "maps_ict.png", out / "closeup_ict.png"]
     plot_poses(rig.mesh, poses, written[0], crop=crop, look=look)

@@ -57,14 +57,13 @@ def _demo_face_name(args) -> str:
 
 
 def demo_face(args):
-    """The demo's mesh, landmarks and material groups: ICT-FaceKit's head, or the built-in face
-    (which has no groups)."""
+    """The demo's mesh and landmarks: ICT-FaceKit's head, or the built-in face."""
     from rigs import default_face, default_landmarks, ict_head
     if _demo_face_name(args) == "ict":
         head = ict_head()
-        return head.mesh, head.landmarks, (head.face_materials, head.material_names)
+        return head.mesh, head.landmarks
     mesh = default_face(5000 if args.points is None else args.points)
-    return mesh, default_landmarks(mesh), (None, None)
+    return mesh, default_landmarks(mesh)
 
 
 def mouth_region(rig) -> np.ndarray:
@@ -91,7 +90,7 @@ def cmd_demo(args) -> int:
     t0 = time.perf_counter()
     _progress("[1/5] reading ICT-FaceKit's neutral head" if face == "ict"
               else f"[1/5] generating the built-in face ({args.points or 5000} points)")
-    mesh, landmarks, (materials, material_names) = demo_face(args)
+    mesh, landmarks = demo_face(args)
     _progress(f"[2/5] building the rig ({mesh.n_points} points, {mesh.n_faces} faces)")
     rig = build(mesh, landmarks)
     names = list(rig.expressions)
@@ -112,9 +111,7 @@ def cmd_demo(args) -> int:
     shown = [n for n in CLOSEUPS if n in poses]
     _progress("[5/5] rendering expressions.png, maps.png, one map_<name>.png per map and "
               + ", ".join(f"closeup_{n}.png" for n in shown))
-    # The rig's mesh keeps the input's faces unless it removed faces spanning a shut mouth;
-    # mesh_look ignores material groups whose count no longer matches.
-    look = mesh_look(rig.mesh, materials, material_names)
+    look = mesh_look(rig.mesh)  # the material groups ride on the mesh's surface
     crop = rig.face_region()
     plot_poses(rig.mesh, {n: p for n, p in poses.items() if n != "neutral"}, out / "expressions.png",
                crop=crop, look=look)

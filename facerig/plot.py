@@ -57,16 +57,15 @@ class Look:
     skin: np.ndarray
 
 
-def mesh_look(mesh: PolyMesh, face_materials=None, material_names=None, mask=None) -> Look:
-    """Colours per triangle from material groups, or from parts where there are none.
+def mesh_look(mesh: PolyMesh, mask=None) -> Look:
+    """Colours per triangle from the mesh's material groups, or from parts where it has none.
 
     Parameters
     ----------
     mesh : PolyMesh
-    face_materials : (F,) int array, optional
-        Material group per face, indexing ``material_names`` (as
-        :func:`rigs.ict_head` gives them).
-    material_names : sequence of str, optional
+        Its ``surface.face_sets["material"]`` (OBJ ``usemtl``, USD
+        ``materialBind`` subsets) names the groups; they follow any faces the
+        rig removed.
     mask : (F,) bool, optional
         Faces to draw (all by default).
 
@@ -76,15 +75,19 @@ def mesh_look(mesh: PolyMesh, face_materials=None, material_names=None, mask=Non
 
     Examples
     --------
-    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [3, 3], [0, 1, 2, 0, 2, 3])
-    >>> look = mesh_look(m, [0, 1], ["M_Face", "M_Teeth"])
+    >>> from facerig.surface import FaceLabels, Surface
+    >>> groups = Surface(face_sets={"material": FaceLabels(("M_Face", "M_Teeth"), [0, 1])})
+    >>> m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [3, 3], [0, 1, 2, 0, 2, 3], surface=groups)
+    >>> look = mesh_look(m)
     >>> look.albedo.round(2).tolist()
     [[0.86, 0.67, 0.56], [0.92, 0.89, 0.8]]
     """
     tri, tri_face = mesh.triangles
     keep = np.ones(len(tri), bool) if mask is None else np.asarray(mask, bool)[tri_face]
-    if face_materials is not None and len(face_materials) == mesh.n_faces:
-        names = [str(n).lower() for n in material_names]
+    labels = mesh.surface.face_sets.get("material")
+    if labels is not None:
+        # Faces in no group (index -1) take a last, unnamed group: skin.
+        names = [n.lower() for n in labels.names] + [""]
         colour = np.tile(SKIN, (len(names), 1))
         spec = np.full(len(names), 0.12)
         hidden = np.zeros(len(names), bool)
@@ -95,7 +98,7 @@ def mesh_look(mesh: PolyMesh, face_materials=None, material_names=None, mask=Non
                 if any(key in name for key in keys):
                     colour[k], spec[k], skin[k] = rgb, s, False
                     break
-        fm = np.asarray(face_materials, np.int64)
+        fm = np.where(labels.index < 0, len(names) - 1, labels.index)
         face_colour, face_spec, face_skin = colour[fm], spec[fm], skin[fm]
         hide = hidden[fm]
         _open_eyes(mesh, fm, names, face_colour, hide)

@@ -12,14 +12,11 @@ the expression sculpts.
 from __future__ import annotations
 
 import gzip
-import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
-from facerig.errors import MeshError
 from facerig.io import read_json, read_mesh
 from facerig.mesh import PolyMesh
 
@@ -28,29 +25,21 @@ OBJ_GZ = DATA / "ict_neutral.obj.gz"
 LANDMARKS = DATA / "ict_landmarks.json"
 LICENSE = DATA / "ICT-FaceKit-LICENSE.txt"
 
-# The same line rules as facerig.io's OBJ scan, so faces are counted in its order.
-_FACE_OR_MATERIAL = re.compile(rb"^(?:(f)[ \t]|usemtl[ \t]+([^\r\n]*))", re.M)
 
 
 @dataclass(frozen=True)
 class Head:
-    """A head mesh with its landmarks and per-face material groups.
+    """A head mesh (its material groups in ``mesh.surface``) with its landmarks.
 
     Attributes
     ----------
     mesh : PolyMesh
     landmarks : dict of str → [x, y, z]
         Positions for :func:`rigs.face.build`.
-    face_materials : (F,) int array
-        Index into ``material_names`` of each face's ``usemtl`` group
-        (``""`` for faces before the first ``usemtl``).
-    material_names : tuple of str
     """
 
     mesh: PolyMesh
     landmarks: dict
-    face_materials: np.ndarray
-    material_names: tuple
 
 
 def ict_obj_bytes() -> bytes:
@@ -62,45 +51,6 @@ def ict_obj_bytes() -> bytes:
     12
     """
     return gzip.decompress(OBJ_GZ.read_bytes())
-
-
-def obj_face_materials(data: bytes) -> tuple[np.ndarray, tuple]:
-    """Per-face material groups of an OBJ's text: which ``usemtl`` each ``f`` line follows.
-
-    Parameters
-    ----------
-    data : bytes
-        The OBJ file's contents.
-
-    Returns
-    -------
-    face_materials : (F,) int array
-        Index into ``names`` per face, in the file's face order.
-    names : tuple of str
-        ``""`` first (faces before any ``usemtl``), then the groups in order of appearance.
-
-    Examples
-    --------
-    >>> obj = b"v 0 0 0\\nv 1 0 0\\nv 0 1 0\\nf 1 2 3\\nusemtl skin\\nf 1 2 3\\nf 3 2 1\\n"
-    >>> idx, names = obj_face_materials(obj)
-    >>> idx.tolist(), names
-    ([0, 1, 1], ('', 'skin'))
-    """
-    names = [""]
-    lookup = {"": 0}
-    current = 0
-    out = []
-    # One match per face or usemtl line; the loop is over those matches, a
-    # C-level regex scan, with only the few usemtl lines doing Python work.
-    for m in _FACE_OR_MATERIAL.finditer(data):
-        if m.group(1) is None:
-            name = m.group(2).strip().decode("utf-8", "replace")
-            current = lookup.setdefault(name, len(names))
-            if current == len(names):
-                names.append(name)
-        else:
-            out.append(current)
-    return np.asarray(out, dtype=np.int64), tuple(names)
 
 
 def ict_head() -> Head:
@@ -118,7 +68,7 @@ def ict_head() -> Head:
     >>> head = ict_head()
     >>> head.mesh.n_points, head.mesh.n_faces, len(head.landmarks)
     (26719, 26384, 8)
-    >>> head.material_names[head.face_materials[0]]
+    >>> groups = head.mesh.surface.face_sets["material"]; groups.names[groups.index[0]]
     'M_Face'
     """
     data = ict_obj_bytes()
@@ -127,10 +77,5 @@ def ict_head() -> Head:
         path = Path(tmp) / "generic_neutral_mesh.obj"
         path.write_bytes(data)
         mesh = read_mesh(path)
-    face_materials, names = obj_face_materials(data)
-    if len(face_materials) != mesh.n_faces:
-        raise MeshError(f"{OBJ_GZ}: {len(face_materials)} faces under usemtl groups, "
-                         f"but the mesh has {mesh.n_faces}")
     landmarks = read_json(LANDMARKS)["landmarks"]
-    return Head(mesh, {k: [float(x) for x in v] for k, v in landmarks.items()},
-                face_materials, names)
+    return Head(mesh, {k: [float(x) for x in v] for k, v in landmarks.items()})

@@ -128,14 +128,15 @@ def test_points_belong_to_the_builtin_face(tmp_path):
 
 
 def test_ict_head_is_the_original_obj_with_its_groups():
-    from rigs.ict import LICENSE, ict_head, ict_obj_bytes, obj_face_materials
+    from rigs.ict import LICENSE, ict_head, ict_obj_bytes
     data = ict_obj_bytes()
     assert b"Permission is hereby granted" in data[:3000]
     assert "Permission is hereby granted" in LICENSE.read_text()
     head = ict_head()
-    fm, names = obj_face_materials(data)
-    assert names[1:4] == ("M_Face", "M_BackHead", "M_GumsTongue")
-    assert np.array_equal(head.face_materials, fm) and len(fm) == head.mesh.n_faces
+    groups = head.mesh.surface.face_sets["material"]
+    names, fm = groups.names, groups.index
+    assert names[:3] == ("M_Face", "M_BackHead", "M_GumsTongue") and len(names) == 12
+    assert len(fm) == head.mesh.n_faces and data.count(b"\nusemtl ") == 12 and (fm >= 0).all()
     # Teeth faces are where the teeth are: inside the mouth, behind the lips.
     teeth = np.repeat(fm == names.index("M_Teeth"), head.mesh.face_counts)
     y = head.mesh.points[head.mesh.face_indices[teeth], 1]

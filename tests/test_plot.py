@@ -201,8 +201,10 @@ def small_head():
 
 
 def test_mesh_look_colours_material_groups_and_hides_see_through_layers():
-    m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [3, 3], [0, 1, 2, 0, 2, 3])
-    look = mesh_look(m, [0, 1], ["M_Teeth", "M_LacrimalFluid"])
+    from facerig.surface import FaceLabels, Surface
+    groups = Surface(face_sets={"material": FaceLabels(("M_Teeth", "M_LacrimalFluid"), [0, 1])})
+    m = PolyMesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [3, 3], [0, 1, 2, 0, 2, 3], surface=groups)
+    look = mesh_look(m)
     assert look.tri_face.tolist() == [0]
     assert look.albedo[0].tolist() == [0.92, 0.89, 0.80]
     # No groups: the largest part is skin, the others another colour.
