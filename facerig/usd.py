@@ -55,32 +55,32 @@ def _check_name(name: str, what: str) -> None:
 
 
 def _frames_array(mesh: PolyMesh, frames) -> np.ndarray:
-    """(T, N, 3) float32 positions, with errors naming the offending frame."""
+    """(T, N, 3) float32 positions, with errors naming the offending frame.
+
+    A (T, N, 3) array (a baked take) is checked in place and converted at most
+    once; a sequence of frames is stacked.
+    """
     n = mesh.n_points
-    if isinstance(frames, np.ndarray) and frames.ndim != 3:
-        raise MeshError(f"frames must be a (T, {n}, 3) array or a sequence of ({n}, 3) arrays, got shape {frames.shape}")
-    if isinstance(frames, np.ndarray) and frames.dtype == np.float32 and frames.shape[1:] == (n, 3) and len(frames):
-        # A long take baked as float32 (facerig.animation.bake): checked in place, not copied twice.
-        bad = ~np.isfinite(frames).all(axis=2)
-        if bad.any():
-            t, i = (int(v) for v in np.argwhere(bad)[0])
-            raise MeshError(f"frame {t}, point {i} has a non-finite coordinate {frames[t, i].tolist()}")
-        return frames
-    frames = list(frames)
-    if not frames:
+    if isinstance(frames, np.ndarray):
+        if frames.ndim != 3:
+            raise MeshError(f"frames must be a (T, {n}, 3) array or a sequence of ({n}, 3) arrays, "
+                            f"got shape {frames.shape}")
+        out = frames
+    else:
+        out = [np.asarray(fr, dtype=np.float64) for fr in frames]
+        for t, a in enumerate(out):
+            if a.shape != (n, 3):
+                raise MeshError(f"frame {t} has shape {a.shape}; the mesh needs ({n}, 3)")
+        out = np.stack(out) if out else np.zeros((0, n, 3))
+    if not len(out):
         raise MeshError("no frames to write")
-    arrays = []
-    for t, fr in enumerate(frames):
-        a = np.asarray(fr, dtype=np.float64)
-        if a.shape != (n, 3):
-            raise MeshError(f"frame {t} has shape {a.shape}; the mesh needs ({n}, 3)")
-        arrays.append(a)
-    out = np.stack(arrays)
+    if out.shape[1:] != (n, 3):
+        raise MeshError(f"frame 0 has shape {out.shape[1:]}; the mesh needs ({n}, 3)")
     bad = ~np.isfinite(out).all(axis=2)
     if bad.any():
         t, i = (int(v) for v in np.argwhere(bad)[0])
         raise MeshError(f"frame {t}, point {i} has a non-finite coordinate {out[t, i].tolist()}")
-    return out.astype(np.float32)
+    return out.astype(np.float32, copy=False)
 
 
 def _primvar_arrays(mesh: PolyMesh, primvars: Mapping | None) -> dict[str, np.ndarray]:
