@@ -208,10 +208,15 @@ def file_hash(path: Path) -> str:
     return h.hexdigest()
 
 
-def _record(character: Character, shot: Shot | None) -> dict:
+def _record(character: Character, shot: Shot | None, hashes: dict | None = None) -> dict:
+    """What an output depends on; ``hashes`` (path → SHA-256) saves hashing a file twice."""
     from . import __version__
+    hashes = {} if hashes is None else hashes
     files = list(character.inputs()) + ([shot.path] if shot is not None and shot.path else [])
-    rec = {"facerig": __version__, "files": {str(p): file_hash(p) for p in files}}
+    for p in files:
+        if str(p) not in hashes:
+            hashes[str(p)] = file_hash(p)
+    rec = {"facerig": __version__, "files": {str(p): hashes[str(p)] for p in files}}
     if shot is not None:
         rec["shot"] = shot.spec()
     return rec
@@ -311,24 +316,22 @@ def shot_frames(rig, shot: Shot) -> tuple[list[dict[str, float]], float, int]:
     return frames, fps, start
 
 
-def pose_chunk(rig_path: str, digest: str, shot: Shot, start: int, stop: int) -> tuple:
-    """Pose frames ``start:stop`` of a shot: (points (T, N, 3), curvenet polylines per frame)."""
+def pose_chunk(rig_path: str, digest: str, frames: list[dict[str, float]]) -> tuple:
+    """Pose some frames of a shot: (points (T, N, 3), curvenet polylines per frame)."""
     rig = _load_rig(rig_path, digest)
-    frames = shot_frames(rig, shot)[0]
     points, curves = [], []
-    for values in frames[start:stop]:
+    for values in frames:
         points.append(np.array(rig.pose(**values)))
         curves.append(rig.curve_polylines())
     return np.stack(points), curves
 
 
-def write_shot(rig_path: str, digest: str, shot: Shot, output: str, record: dict,
+def write_shot(rig_path: str, digest: str, fps: float, start: int, output: str, record: dict,
                *chunks) -> str:
     """Gather a shot's chunks in order and write its USD and record, atomically."""
     from .cli import usd_units
     from .usd import write_animation
     rig = _load_rig(rig_path, digest)
-    _, fps, start = shot_frames(rig, shot)
     points = np.concatenate([c[0] for c in chunks])
     curves = [c for chunk in chunks for c in chunk[1]]
     out = Path(output)
@@ -339,9 +342,9 @@ def write_shot(rig_path: str, digest: str, shot: Shot, output: str, record: dict
     return output
 
 
-def count_frames(rig_path: str, digest: str, shot: Shot) -> int:
-    """How many frames a shot has (read on a worker, which has the rig loaded)."""
-    return len(shot_frames(_load_rig(rig_path, digest), shot)[0])
+def frames_task(rig_path: str, digest: str, shot: Shot) -> tuple[list[dict[str, float]], float, int]:
+    """A shot's frames, frame rate and first time code, read once (on a worker, which loads the rig)."""
+    return shot_frames(_load_rig(rig_path, digest), shot)
 
 
 # -- the driver ----------------------------------------------------------------
@@ -406,11 +409,12 @@ def run_batch(jobs: Jobs, out_dir: str | os.PathLike, client, chunk: int | None 
     threads = max(1, sum(client.nthreads().values()))
     builds = {c.name: client.submit(build_task, c, str(out), pure=False) for c in jobs.characters}
     pending = {}
+    hashes: dict[str, str] = {}
     for c in jobs.characters:
         for s in jobs.shots:
             target = out / c.name / f"{s.name}.usdc"
             try:
-                record = _record(c, s)
+                record = _record(c, s, hashes)
             except OSError as e:
                 report.failed[f"{c.name}/{s.name}"] = f"{e.strerror}: {e.filename}"
                 continue
@@ -430,22 +434,23 @@ def run_batch(jobs: Jobs, out_dir: str | os.PathLike, client, chunk: int | None 
                     report.failed[f"{cn}/{sn}"] = f"character {cn!r}: {msg}"
                     del pending[(cn, sn)]
             say(f"character {c.name} failed: {msg}")
-    counts = {}
+    reads = {}
     for key, (c, s, target, record) in pending.items():
         rig_path, digest = built[c.name]
-        counts[key] = client.submit(count_frames, rig_path, digest, s, pure=False)
+        reads[key] = client.submit(frames_task, rig_path, digest, s, pure=False)
     writes = {}
     for key, (c, s, target, record) in pending.items():
         rig_path, digest = built[c.name]
         try:
-            n = counts[key].result()
+            frames, fps, start = reads[key].result()
         except Exception:
-            report.failed[f"{key[0]}/{key[1]}"] = _error(counts[key])
+            report.failed[f"{key[0]}/{key[1]}"] = _error(reads[key])
             continue
+        n = len(frames)
         size = chunk or max(1, min(48, math.ceil(n / (2 * threads))))
-        chunks = [client.submit(pose_chunk, rig_path, digest, s, a, min(a + size, n), pure=False)
+        chunks = [client.submit(pose_chunk, rig_path, digest, frames[a:a + size], pure=False)
                   for a in range(0, n, size)]
-        writes[key] = client.submit(write_shot, rig_path, digest, s, str(target), record, *chunks,
+        writes[key] = client.submit(write_shot, rig_path, digest, fps, start, str(target), record, *chunks,
                                     pure=False)
         report.frames += n
     done = 0
