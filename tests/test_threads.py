@@ -69,6 +69,14 @@ def test_graph_set_and_pull_from_two_threads_never_caches_a_stale_result():
                 seen.append((v, g.get("z.sum")))
     run_threads(work)
     assert all(v == got for v, got in seen)
+
+    # Unsynchronised sets and pulls race on purpose (the values seen are not checked): no
+    # stale result may outlive them (before the fix, the graph then answered stale for good).
+    def race(k):
+        for i in range(40):
+            g.set("x.a", float(100 * k + i))
+            g.get("z.sum")
+    run_threads(race)
     # And single-threaded afterwards, every edit still reaches the end.
     for v in (1.0, -3.0, 7.5):
         g.set("x.a", v)
