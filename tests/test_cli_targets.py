@@ -40,7 +40,8 @@ def test_build_refuses_to_write_over_its_inputs(capsys, inputs):
     for out in ("head.obj", "lm.json"):
         code, err = cli(capsys, "build", inputs / "head.obj", "--landmarks", inputs / "lm.json",
                         "--out", inputs / out)
-        assert code == 1
+        # The suffix rule refuses these first; an input under a rig's name is the next test's case.
+        assert code == 1 and "must end with .rig.json" in err
     assert (inputs / "head.obj").read_bytes() == before
 
 

@@ -257,6 +257,10 @@ def test_plot_functions_write_pngs(tmp_path):
     assert np.abs(close[:32, :32] - close[:32, 32:]).mean() > 0.01
     assert np.abs(close[:32, :32] - close[32:, :32]).mean() > 0.01
     plot_map(m, m.points[:, 0], tmp_path / "map.png", size=40)
+    single = imread(tmp_path / "map.png")[..., :3]
+    # White (low) to red (high) across the head: the reddest pixels are on its +x side.
+    red = (single[..., 0] > 0.6) & (single[..., 1] < 0.3)
+    assert red.any() and np.flatnonzero(red.any(axis=0)).mean() > single.shape[1] / 2
     plot_maps(m, {"x": m.points[:, 0], "y": m.points[:, 1]}, tmp_path / "maps.png", size=40)
     assert imread(tmp_path / "maps.png").shape[:2] == (60, 80)
 
