@@ -176,37 +176,6 @@ def _rasterize(xy, inv_depth, tri, zbuf, tid, bary):  # pragma: no cover - compi
 
 
 @numba.njit(cache=True, nogil=True)
-def _height_map(uv, h, tri, hbuf):  # pragma: no cover - compiled
-    # Orthographic: the height toward the viewer interpolates linearly; keep the highest.
-    height, width = hbuf.shape
-    for t in range(tri.shape[0]):
-        i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        x0, y0 = uv[i0, 0], uv[i0, 1]
-        x1, y1 = uv[i1, 0], uv[i1, 1]
-        x2, y2 = uv[i2, 0], uv[i2, 1]
-        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        if abs(area) < 1e-12:
-            continue
-        xmin = max(int(math.floor(min(x0, x1, x2) - 0.5)), 0)
-        xmax = min(int(math.ceil(max(x0, x1, x2) - 0.5)), width - 1)
-        ymin = max(int(math.floor(min(y0, y1, y2) - 0.5)), 0)
-        ymax = min(int(math.ceil(max(y0, y1, y2) - 0.5)), height - 1)
-        inv = 1.0 / area
-        for py in range(ymin, ymax + 1):
-            cy = py + 0.5
-            for px in range(xmin, xmax + 1):
-                cx = px + 0.5
-                w0 = ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) * inv
-                w1 = ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) * inv
-                w2 = 1.0 - w0 - w1
-                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
-                    continue
-                z = w0 * h[i0] + w1 * h[i1] + w2 * h[i2]
-                if z > hbuf[py, px]:
-                    hbuf[py, px] = z
-
-
-@numba.njit(cache=True, nogil=True)
 def _shade(tid, bary, tri, normals, corner_albedo, occ, spec_k, dirs, power, ambient, shininess,
            focal, cx, cy, img):  # pragma: no cover - compiled
     # Per pixel: interpolated normal, ambient scaled by occlusion, Lambert and
@@ -441,8 +410,14 @@ def height_map(points, triangles, direction, resolution, center, pixel) -> tuple
         return np.stack([R @ a, R @ b], axis=1) / pixel + resolution / 2, R @ d
 
     uv, h = coords(points)
-    hbuf = np.full((resolution, resolution), -np.inf)
-    _height_map(np.ascontiguousarray(uv), h, np.ascontiguousarray(triangles, dtype=np.int64), hbuf)
+    # Heights interpolate linearly in the map, as 1/depth does in a picture: the picture's
+    # rasterizer keeps the highest, given heights made positive (it skips non-positive ones).
+    shift = float(h.min()) - 1.0 if len(h) else 0.0
+    zbuf = np.zeros((resolution, resolution))
+    tid = np.full((resolution, resolution), -1, np.int64)
+    _rasterize(np.ascontiguousarray(uv), h - shift, np.ascontiguousarray(triangles, dtype=np.int64),
+               zbuf, tid, np.zeros((resolution, resolution, 2)))
+    hbuf = np.where(tid >= 0, zbuf + shift, -np.inf)
     hbuf = minimum_filter(hbuf, size=3, mode="nearest")
 
     def lookup(Q):
