@@ -1217,8 +1217,8 @@ def _shortest_rows(prefix: str, values: np.ndarray, decimals: int | None = None)
     return "".join(prefix + " ".join(map(repr, row)) + "\n" for row in values.tolist()).encode("ascii")
 
 
-def _write_obj_surface(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
-    """OBJ with the mesh's surface data: ``mtllib``, ``vt``, ``vn``, ``o``/``g``/``usemtl`` runs."""
+def _write_obj(f, mesh: PolyMesh, normals: np.ndarray | None) -> None:
+    """OBJ: points, faces and what the mesh's surface has (``mtllib``, ``vt``, ``vn``, ``o``/``g``/``usemtl`` runs)."""
     surf = mesh.surface
     f.write(b"# written by facerig\n")
     for lib in surf.material_libraries:
@@ -1273,19 +1273,15 @@ def _format_faces(prefix: str, counts: np.ndarray, indices: np.ndarray, with_cou
 _FLOAT = "%.17g"
 
 
-def _write_obj(f, points, counts, indices) -> None:
-    f.write(b"# written by facerig\n")
-    f.write(_format_rows("v ", points, _FLOAT))
-    f.write(_format_faces("f ", counts, indices + 1, with_count=False))
-
-
-def _write_off(f, points, counts, indices) -> None:
+def _write_off(f, mesh: PolyMesh, normals=None) -> None:
+    points, counts, indices = mesh.points, mesh.face_counts, mesh.face_indices
     f.write(b"OFF\n%d %d 0\n" % (len(points), len(counts)))
     f.write(_format_rows("", points, _FLOAT))
     f.write(_format_faces("", counts, indices, with_count=True))
 
 
-def _write_ply(f, points, counts, indices) -> None:
+def _write_ply(f, mesh: PolyMesh, normals=None) -> None:
+    points, counts, indices = mesh.points, mesh.face_counts, mesh.face_indices
     count_type, count_dtype = ("uchar", "<u1") if counts.max(initial=0) < 256 else ("int", "<i4")
     f.write(
         ("ply\nformat binary_little_endian 1.0\ncomment written by facerig\n"
@@ -1358,22 +1354,19 @@ def write_mesh(path: str | os.PathLike, mesh: PolyMesh, points=None) -> None:
         except MeshError as e:
             raise MeshError(f"{path}: {e}") from None
     surf = mesh.surface
-    if ext == ".obj" and not surf.is_empty:
-        normals = None
-        if surf.has_normals:
-            # The input's normals fit its own pose only: another pose gets them recomputed.
-            normals = surf.normals if points is None else surf.posed_normals(mesh, mesh.points)
-        with atomic_write(path, "wb") as f:
-            _write_obj_surface(f, mesh, normals)
-        return
-    if ext != ".obj" and _surface_beyond(surf, ext):
+    normals = None
+    if ext == ".obj" and surf.has_normals:
+        # The input's normals fit its own pose only: another pose gets them recomputed.
+        normals = surf.normals if points is None else surf.posed_normals(mesh, mesh.points)
+    lost = _surface_beyond(surf) if ext != ".obj" else ""
+    if lost:
         warnings.warn(f"{path}: {ext[1:].upper()} output keeps only points and faces; "
-                      f"{_surface_beyond(surf, ext)} are dropped (write OBJ or USD to keep them)", stacklevel=2)
+                      f"{lost} are dropped (write OBJ or USD to keep them)", stacklevel=2)
     with atomic_write(path, "wb") as f:
-        writer(f, mesh.points, mesh.face_counts, mesh.face_indices)
+        writer(f, mesh, normals)
 
 
-def _surface_beyond(surf, ext: str) -> str:
+def _surface_beyond(surf) -> str:
     """What of a surface a points-and-faces format cannot hold, as words ('' for nothing)."""
     lost = [w for w, has in (("UVs", surf.has_uvs), ("normals", surf.has_normals),
                              ("face sets", bool(surf.face_sets))) if has]

@@ -103,8 +103,8 @@ def test_writer_interrupted_after_partial_output(tmp_path, monkeypatch, ext):
     before = snapshot(tmp_path)
     real = fio._MESH_WRITERS[ext]
 
-    def half(f, points, counts, indices):
-        real(f, points, counts, indices)
+    def half(f, *args):
+        real(f, *args)
         f.seek(f.tell() // 2)
         f.truncate()
         raise OSError(errno.ENOSPC, "No space left on device")
