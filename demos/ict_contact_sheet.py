@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from facerig.cli import mouth_region
 from facerig.io import atomic_path
 from facerig.plot import mesh_look, plot_closeup, plot_maps, plot_poses
 from rigs import ict_head
@@ -82,7 +81,7 @@ def main(argv=None) -> int:
         plot_poses(rig.mesh, {"rest": np.array(rig.mesh.points), **poses, **sculpted}, written[-1],
                    crop=crop, look=look, rest_beside=False, columns=7)
     plot_maps(rig.mesh, dict(rig.parametrization), written[1], curvenet=rig.curvenet, crop=crop, look=look)
-    plot_closeup(rig.mesh, poses[args.closeup], written[2], frame=mouth_region(rig), look=look, size=320)
+    plot_closeup(rig.mesh, poses[args.closeup], written[2], frame=rig.mouth_region(), look=look, size=320)
     if args.palette:
         for path in written:
             to_palette(path)

@@ -66,15 +66,6 @@ def demo_face(args):
     return mesh, default_landmarks(mesh)
 
 
-def mouth_region(rig) -> np.ndarray:
-    """(F,) bool: faces about the mouth (rest), what the demo's close-ups frame."""
-    m, fr = rig.mesh, rig.frame
-    cen = np.add.reduceat(m.points[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
-    loc = fr.to_local(cen)
-    a = fr.half_width
-    return (np.abs(loc[:, 0]) < 1.7 * a) & (loc[:, 1] < 1.0 * a) & (loc[:, 1] > -1.3 * a) & (loc[:, 2] > -0.8 * a)
-
-
 #: Expressions the demo shows in close-up, rest beside them, front and three-quarter.
 CLOSEUPS = ("smile", "ah")
 
@@ -119,7 +110,7 @@ def cmd_demo(args) -> int:
     for name, values in maps.items():
         plot_map(rig.mesh, values, out / f"map_{name}.png", curvenet=rig.curvenet, map_name=name,
                  title=name, crop=crop, look=look)
-    mouth = mouth_region(rig)
+    mouth = rig.mouth_region()
     for name in shown:
         plot_closeup(rig.mesh, poses[name], out / f"closeup_{name}.png", frame=mouth, look=look)
     _progress(f"done in {time.perf_counter() - t0:.1f} s: {out.resolve()}")

@@ -421,6 +421,16 @@ class PolyMesh:
 
     # -- geometry -----------------------------------------------------------
 
+    def face_centroids(self) -> np.ndarray:
+        """(F, 3) mean of each face's corners.
+
+        Examples
+        --------
+        >>> PolyMesh([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], [4], [0, 1, 2, 3]).face_centroids().tolist()
+        [[1.0, 1.0, 0.0]]
+        """
+        return np.add.reduceat(self._points[self._indices], self.face_offsets[:-1]) / self._counts[:, None]
+
     def face_vector_areas(self) -> np.ndarray:
         """(F, 3) vector area of each polygon (half the sum of corner cross products).
 

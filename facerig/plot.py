@@ -128,7 +128,7 @@ def _open_eyes(mesh, fm, names, face_colour, hide) -> None:
     iris = [k for k, n in enumerate(names) if "iris" in n]
     if not sclera or not iris:
         return
-    cen = np.add.reduceat(mesh.points[mesh.face_indices], mesh.face_offsets[:-1]) / mesh.face_counts[:, None]
+    cen = mesh.face_centroids()
     comp = mesh.face_components
     eye_faces = np.isin(fm, sclera + iris)
     for part in np.unique(comp[np.isin(fm, sclera)]):

@@ -74,13 +74,12 @@ def test_contact_sheet_is_filled_by_faces(demo):
 
 
 def closeup(demo, rig, name):
-    from facerig.cli import mouth_region
     from facerig.io import read_mesh
     from facerig.plot import closeup_camera
     img = imread(demo[0] / f"closeup_{name}.png")[..., :3]
     size = img.shape[1] // 2
     assert img.shape[0] == 2 * size           # rows: front, three-quarter; columns: rest, pose
-    cam = closeup_camera(rig.mesh, mouth_region(rig), "front", size, size)
+    cam = closeup_camera(rig.mesh, rig.mouth_region(), "front", size, size)
     pose = read_mesh(demo[0] / f"{name}.obj").points
     return img, size, cam, pose
 

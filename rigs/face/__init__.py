@@ -126,9 +126,7 @@ def _orient(mesh: PolyMesh, lm: dict, comp: int) -> PolyMesh:
     inside-out face would otherwise rig differently."""
     frame = mouth_frame(lm)
     A = mesh.face_vector_areas()
-    counts = mesh.face_counts
-    cen = np.add.reduceat(mesh.points[mesh.face_indices], mesh.face_offsets[:-1]) / counts[:, None]
-    q = frame.to_local(cen)
+    q = frame.to_local(mesh.face_centroids())
     a = frame.half_width
     near = ((mesh.face_components == comp) & (np.abs(q[:, 0]) < 2.5 * a) & (q[:, 1] < frame.nose)
             & (q[:, 1] > -frame.chin) & (q[:, 2] > -0.5 * a))

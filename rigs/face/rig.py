@@ -638,12 +638,19 @@ class FaceRig(Rig):
     def face_region(self) -> np.ndarray:
         """(F,) bool: the faces in front, around the mouth, nose to below the chin, and the
         front of the mouth bag (for pictures)."""
-        m, fr = self.mesh, self.frame
-        loc = fr.to_local(m.points)
-        cen = np.add.reduceat(loc[m.face_indices], m.face_offsets[:-1]) / m.face_counts[:, None]
+        fr = self.frame
+        cen = fr.to_local(self.mesh.face_centroids())
         a = fr.half_width
         return ((np.abs(cen[:, 0]) < 3.5 * a) & (cen[:, 1] < 1.6 * fr.nose)
                 & (cen[:, 1] > -1.9 * fr.chin) & (cen[:, 2] > -3.0 * a))
+
+    def mouth_region(self) -> np.ndarray:
+        """(F,) bool: the faces about the mouth at rest (what close-ups frame)."""
+        fr = self.frame
+        loc = fr.to_local(self.mesh.face_centroids())
+        a = fr.half_width
+        return ((np.abs(loc[:, 0]) < 1.7 * a) & (loc[:, 1] < 1.0 * a) & (loc[:, 1] > -1.3 * a)
+                & (loc[:, 2] > -0.8 * a))
 
     def curve_polylines(self) -> list[np.ndarray]:
         """The curvenet in its current pose, as dense polylines (its samples, per curve)."""
